@@ -82,10 +82,12 @@ def capture_solves(solve: bool):
 # ----- names of every element ------------------------------------------------------------------
 def x_names(problem: NBOProblem) -> list[str]:
     H = problem.structure.horizon
-    names = [""] * problem.n_x
+    names = [""] * len(problem.lbx)
     for group, (a, b) in problem.x_groups.items():
         kind, size = group.split("[")[0], b - a
-        if kind == "controls" and size == CONTROL_SIZE * H:
+        if kind == "lifted":  # the lifted formulation's covariance entries, by symbol name
+            labels = [problem.nlp["x"][i].name() for i in range(a, b)]
+        elif kind == "controls" and size == CONTROL_SIZE * H:
             labels = [f"{group}[{k}].{c}" for k in range(H) for c in CONTROL_NAMES]
         elif kind == "states" and size == STATE_SIZE * H:
             labels = [f"{group}[{k + 1}].{c}" for k in range(H) for c in STATE_NAMES]
@@ -188,7 +190,7 @@ def derivative_structure(problem: NBOProblem) -> dict:
     jac = s.get_function("nlp_jac_g").sparsity_out(1)
     hess_triu = s.get_function("nlp_hess_l").sparsity_out(0)
     n_diag = sum(1 for r, c in zip(*hess_triu.get_triplet(), strict=True) if r == c)
-    nx, ng = problem.n_x, len(problem.lbg)
+    nx, ng = len(problem.lbx), len(problem.lbg)
     return {
         "n_x": nx,
         "n_g": ng,
@@ -634,6 +636,7 @@ def export(problem: NBOProblem, report: dict, capture: Capture, folder: str | Pa
     gen.add(problem.cost_terms)
     gen.generate(str(folder) + "/")
     xn, gn, pn = x_names(problem), g_names(problem), p_names(problem)
+    x0 = problem.nlp_x0(capture.x0, capture.p)  # with the lifted variables, if any
     description = {
         "report": report,
         "files": {
@@ -643,10 +646,10 @@ def export(problem: NBOProblem, report: dict, capture: Capture, folder: str | Pa
         },
         "solver_call": "casadi.Function.load('nbo_solver.casadi')(x0=x0, p=p, lbx=lbx, "
         "ubx=ubx, lbg=lbg, ubg=ubg) with the vectors below",
-        "variables": elements(problem.x_groups, xn, problem.lbx, problem.ubx, capture.x0),
+        "variables": elements(problem.x_groups, xn, problem.lbx, problem.ubx, x0),
         "constraints": elements(problem.g_groups, gn, problem.lbg, problem.ubg),
         "parameters": elements(problem.p_groups, pn, values=capture.p),
-        "x0": capture.x0,
+        "x0": x0,
         "p": capture.p,
         "lbx": problem.lbx,
         "ubx": problem.ubx,

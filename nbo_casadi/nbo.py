@@ -37,12 +37,13 @@ import numpy as np
 
 from .compile import LazySolver, compile_enabled
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
-from .network import comm_graph, pair_index, path_links, shortest_path
+from .network import pair_index, path_links, relay_paths
 from .scenario import Scenario
 from .sensor import measurement_covariance
 from .targets import cv_model
 from .tracker import covariance_update
 
+LIFTED_FROM_SENSOR_PAIRS = 16  # auto formulation: N M from which the NLP is lifted
 LINK_EPS = 1.0  # m: below this distance the NLP's link length is a smooth quadratic
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -131,10 +132,19 @@ class NBOProblem:
     ubg: np.ndarray
     nlp: dict
     options: dict
+    objective_fn: ca.Function  # (x, p) -> J, the nested cost (the lifted NLP's f is not J)
+    lifted_value: ca.Function  # (x, p) -> z, the lifted variables implied by plan x
 
     @property
     def n_x(self) -> int:
-        return len(self.lbx)
+        """Length of a plan's decision vector x: controls and states of every UAV."""
+        return len(self.lbx) - self.n_lifted
+
+    @property
+    def n_lifted(self) -> int:
+        """Lifted variables the NLP adds to x (0 in the nested formulation)."""
+        a, b = self.x_groups.get("lifted", (0, 0))
+        return b - a
 
     # ----- decision-vector helpers -------------------------------------------------------
     def controls(self, x: np.ndarray) -> np.ndarray:
@@ -201,9 +211,11 @@ class NBOProblem:
         """Solve with IPOPT from ``x0``; never raises on solver failure."""
         start = time.perf_counter()
         try:
-            sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            sol = self.solver(
+                x0=self.nlp_x0(x0, p), p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg
+            )
             stats = self.solver.stats()
-            x = np.asarray(sol["x"]).ravel()
+            x = np.asarray(sol["x"]).ravel()[: self.n_x]
             f = float(sol["f"])
             status = str(stats.get("return_status", "unknown"))
             iters = int(stats.get("iter_count", -1))
@@ -211,6 +223,14 @@ class NBOProblem:
             x, f, status, iters = np.asarray(x0, float), float("nan"), f"error: {exc}", -1
         ok = status in SUCCESS_STATUSES and np.all(np.isfinite(x)) and np.isfinite(f)
         return SolveResult(x, f, status, bool(ok), iters, time.perf_counter() - start)
+
+    def nlp_x0(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The NLP's start for plan x0: x0 itself, or with the lifted variables where x0 puts
+        them (so the start is exactly as feasible as x0)."""
+        x0 = np.asarray(x0, float)
+        if not self.n_lifted:
+            return x0
+        return np.concatenate([x0, np.asarray(self.lifted_value(x0, p)).ravel()])
 
     def terms(self, x: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(trace (M, H), comm (H,)) cost terms at decision x and parameters p."""
@@ -300,27 +320,54 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         for k in range(H)
     ]
 
-    # nominal belief and trace terms
-    traces = ca.SX.zeros(M, H)
-    for m in range(M):
-        xi = [P["xi0"][:, m]]
-        for _ in range(H):
-            xi.append(ca.mtimes(F, xi[-1]))
-
-        def target_xy(n, m=m, xi=xi):
-            return P["hist_xi"][:, (L + n) * M + m] if n < 0 else xi[n][0:2]
-
-        Pm = ca.reshape(P["P0"][:, m], 4, 4)
+    # nominal belief and trace terms; ``lift`` marks the points where the lifted formulation
+    # (module docstring) makes the intermediate a decision variable
+    def belief(lift):
+        traces = ca.SX.zeros(M, H)
+        sel_pos = []
         for k in range(H):
-            Pm = ca.mtimes([F, Pm, F.T]) + Q
-            for j in [0] if st.own_sensor_only else range(N):
-                Pm = covariance_update(Pm, R(target_xy(k + 1), pos(j, k + 1)), P["sense"][j])
             w = ca.reshape(P["comm_w"][:, k], N, L + 1)  # w[g, lag]
-            booked = ca.sum1(ca.sum2(w))
-            sel_pos = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
-            sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(k - lag) for lag in range(L + 1))
-            Pm = covariance_update(Pm, R(sel_tgt, sel_pos), booked)
-            traces[m, k] = ca.trace(Pm)
+            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
+            sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
+        for m in range(M):
+            xi = [P["xi0"][:, m]]
+            for _ in range(H):
+                xi.append(ca.mtimes(F, xi[-1]))
+
+            def target_xy(n, m=m, xi=xi):
+                return P["hist_xi"][:, (L + n) * M + m] if n < 0 else xi[n][0:2]
+
+            Pm = ca.reshape(P["P0"][:, m], 4, 4)
+            for k in range(H):
+                Pm = ca.mtimes([F, Pm, F.T]) + Q
+                for j in [0] if st.own_sensor_only else range(N):
+                    Pm = covariance_update(Pm, R(target_xy(k + 1), pos(j, k + 1)), P["sense"][j])
+                    Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
+                w = ca.reshape(P["comm_w"][:, k], N, L + 1)
+                booked = ca.sum1(ca.sum2(w))
+                sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(k - lag) for lag in range(L + 1))
+                Pm = covariance_update(Pm, R(sel_tgt, sel_pos[k]), booked)
+                Pm = lift(Pm, f"P[{m}].message[{k}]")
+                traces[m, k] = ca.trace(Pm)
+        return traces
+
+    nested_at: list[ca.SX] = []  # each lift point's value as a function of (x, p)
+
+    def at(value, name):
+        nested_at.append(_vech(value))
+        return value
+
+    traces = belief(at)  # nested: the cost as a function of (x, p)
+    lifted_vars: list[ca.SX] = []  # z, one block per lift point
+    lifted_at: list[ca.SX] = []  # its defining value in terms of x, p and earlier blocks
+
+    def lift(value, name):
+        lifted_at.append(_vech(value))
+        lifted_vars.append(ca.SX.sym(name, lifted_at[-1].numel()))
+        return _unvech(lifted_vars[-1], value.shape)
+
+    lifted = _lifted(sc, st)
+    nlp_traces = belief(lift) if lifted else traces
 
     # communication cost along the fixed relay path, and link-length constraints
     pairs = list(pair_index(N))
@@ -338,7 +385,12 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     x = ca.vertcat(*[ca.vec(v) for _, v in x_parts])
     p = ca.vertcat(*[ca.vec(v) for v in P.values()])
     f = ca.sum2(ca.sum1(traces)) + ca.sum2(comm)
-    g = ca.vertcat(*defects, *links)
+    # the NLP: nested, or with the lifted variables z and their defining equalities
+    z = ca.vertcat(*lifted_vars) if lifted else ca.SX(0, 1)
+    z_value = ca.vertcat(*nested_at) if lifted else ca.SX(0, 1)
+    lifted_defects = [v - value for v, value in zip(lifted_vars, lifted_at, strict=True)]
+    f_nlp = ca.sum2(ca.sum1(nlp_traces)) + ca.sum2(comm)
+    g = ca.vertcat(*defects, *links, *lifted_defects)
 
     def groups(parts):
         out, start = {}, 0
@@ -347,21 +399,21 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             start += v.numel()
         return out
 
-    x_groups = groups(x_parts)
+    x_groups = groups(x_parts + ([("lifted", z)] if lifted else []))
     p_groups = groups(P.items())
-    g_groups = {
-        "dynamics": (0, STATE_SIZE * N * H),
-        "link_length": (STATE_SIZE * N * H, STATE_SIZE * N * H + len(links)),
-    }
+    n_dyn, n_links = STATE_SIZE * N * H, len(links)
+    g_groups = {"dynamics": (0, n_dyn), "link_length": (n_dyn, n_dyn + n_links)}
+    if lifted:
+        g_groups["lifted"] = (n_dyn + n_links, g.numel())
 
-    lbx, ubx = np.full(x.numel(), -np.inf), np.full(x.numel(), np.inf)
+    lbx, ubx = np.full(x.numel() + z.numel(), -np.inf), np.full(x.numel() + z.numel(), np.inf)
     for j in range(N):
         a, b = x_groups[f"controls[{j}]"]
         lbx[a:b] = np.tile([-sc.f_max, -sc.phi_max], H)
         ubx[a:b] = np.tile([sc.f_max, sc.phi_max], H)
         a, b = x_groups[f"states[{j}]"]
         lbx[a + 2 : b : STATE_SIZE], ubx[a + 2 : b : STATE_SIZE] = sc.v_min, sc.v_max
-    lbg = np.concatenate([np.zeros(STATE_SIZE * N * H), np.full(len(links), -np.inf)])
+    lbg = np.concatenate([np.zeros(n_dyn), np.full(n_links, -np.inf), np.zeros(z.numel())])
     ubg = np.zeros(g.numel())
 
     solver_opts = dict(sc.solver)
@@ -375,7 +427,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "print_time": False,
         "error_on_fail": False,
     }
-    nlp = {"x": x, "p": p, "f": f, "g": g}
+    nlp = {"x": ca.vertcat(x, z), "p": p, "f": f_nlp, "g": g}
     if compile_enabled():  # NBO_COMPILE=1: C code, compiled on first solve, cached on disk
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:
@@ -383,6 +435,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     cost_terms = ca.Function(
         "nbo_cost_terms", [x, p], [traces, comm], ["x", "p"], ["trace", "comm"]
     )
+    objective = ca.Function("nbo_J", [x, p], [f], ["x", "p"], ["J"])
+    lifted_value = ca.Function("nbo_lifted_value", [x, p], [z_value], ["x", "p"], ["z"])
     node_pos = ca.Function(
         "nbo_node_positions",
         [x, p],
@@ -405,7 +459,40 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         ubg,
         nlp,
         options,
+        objective,
+        lifted_value,
     )
+
+
+def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
+    """Whether the NLP uses the lifted formulation (``solver.formulation``; ``auto``: lifted
+    from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on, where the nested Hessian grows
+    too large to pay)."""
+    choice = dict(scenario.solver).get("formulation", "nested")
+    if choice == "auto":
+        return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
+    return choice == "lifted"
+
+
+_VECH = [(i, j) for j in range(4) for i in range(j + 1)]  # upper triangle, column-major
+
+
+def _vech(value: ca.SX) -> ca.SX:
+    """The independent entries of a symmetric 4x4 matrix (or a vector, as it is)."""
+    if value.shape == (4, 4):
+        return ca.vertcat(*[value[i, j] for i, j in _VECH])
+    return ca.vec(value)
+
+
+def _unvech(v: ca.SX, shape: tuple[int, int]) -> ca.SX:
+    """Inverse of :func:`_vech`: the symmetric matrix (or vector) of lifted entries ``v``."""
+    if shape != (4, 4):
+        return ca.reshape(v, *shape)
+    out = ca.SX(4, 4)
+    for n, (i, j) in enumerate(_VECH):
+        out[i, j] = v[n]
+        out[j, i] = v[n]
+    return out
 
 
 @functools.lru_cache(maxsize=32)
@@ -458,14 +545,22 @@ def comm_sequences(agent: int, structure: ProblemStructure, step: int) -> list[C
     )
 
 
+def plan_paths(positions: np.ndarray, comm_range: float, agent: int) -> list[dict[int, list[int]]]:
+    """Relay paths from ``agent`` to every reachable UAV at plan nodes 0..H-1 (where the
+    messages of plan steps 0..H-1 travel), from positions (H+1, N, 2): one Dijkstra a node."""
+    return [relay_paths(positions[k], comm_range, agent) for k in range(len(positions) - 1)]
+
+
 def encode_comm(
     structure: ProblemStructure,
     agent: int,
     sequence: CommSequence,
     positions: np.ndarray,
     comm_range: float,
+    paths: list[dict[int, list[int]]] | None = None,
 ) -> CommParams:
-    """Parameters for ``sequence``, relay paths fixed by Dijkstra at ``positions`` (H+1, N, 2).
+    """Parameters for ``sequence``, relay paths fixed by Dijkstra at ``positions`` (H+1, N, 2)
+    (or given as :func:`plan_paths` of them, to encode many sequences at one set of positions).
 
     A message with no path at its step books no benefit and costs ``no_path_cost``."""
     cp = CommParams.none(structure)
@@ -474,7 +569,8 @@ def encode_comm(
         if decision is None:
             continue
         g, lag = decision
-        path, _ = shortest_path(comm_graph(positions[k], comm_range), agent, g)
+        reachable = paths[k] if paths is not None else relay_paths(positions[k], comm_range, agent)
+        path = reachable.get(g)
         if path is None:
             cp.no_path[k] = 1.0
             continue

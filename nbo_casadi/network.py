@@ -34,6 +34,14 @@ def shortest_path(graph: nx.Graph, source: int, target: int) -> tuple[list[int] 
     return path, float(length)
 
 
+def relay_paths(positions: np.ndarray, comm_range: float, source: int) -> dict[int, list[int]]:
+    """The Dijkstra shortest path from ``source`` to every reachable UAV (one search; the same
+    paths :func:`shortest_path` returns one at a time)."""
+    return nx.single_source_dijkstra_path(
+        comm_graph(positions, comm_range), source, weight="length"
+    )
+
+
 def path_length(graph: nx.Graph, source: int, target: int, no_path_cost: float) -> float:
     """D^{source,target}: shortest path length, or ``no_path_cost`` when no path exists."""
     path, length = shortest_path(graph, source, target)

@@ -85,6 +85,12 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         _one_of("exact", "limited-memory"),
         "IPOPT Hessian: exact (CasADi SX) or limited-memory (L-BFGS, pays for many targets)",
     ),
+    "solver.formulation": (
+        str,
+        "auto",
+        _one_of("nested", "lifted", "auto"),
+        "NLP form: nested covariance recursion, lifted (covariances as variables), or auto",
+    ),
 }
 UAV_KEYS = {"x": "p [m]", "y": "q [m]", "speed": "V [m/s]", "heading_deg": "theta [deg, from +x]"}
 TARGET_KEYS = {"x": "[m]", "y": "[m]", "vx": "[m/s]", "vy": "[m/s]"}

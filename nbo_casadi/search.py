@@ -62,6 +62,7 @@ from .nbo import (
     comm_options,
     comm_sequences,
     encode_comm,
+    plan_paths,
 )
 
 
@@ -124,11 +125,12 @@ def solve_sequences(
     start = time.perf_counter()
     p_guess = problem.pack_params(inputs, CommParams.none(problem.structure))
     guess_positions = problem.positions(x_guess, p_guess)
+    paths = plan_paths(guess_positions, problem.scenario.comm_range, agent)
     best: Plan | None = None
     failed, iterations, statuses, scored = 0, 0, set(), []
     for seq in sequences:
         comm = encode_comm(
-            problem.structure, agent, seq, guess_positions, problem.scenario.comm_range
+            problem.structure, agent, seq, guess_positions, problem.scenario.comm_range, paths
         )
         sol = problem.solve(problem.pack_params(inputs, comm), x_guess)
         iterations += max(sol.iterations, 0)
@@ -236,10 +238,10 @@ def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
     """J(x, p) evaluated for n parameter columns at one x (CasADi ``map``), cached."""
     entry = _MAPS.get(id(problem))
     if entry is None or entry[0] is not problem:
-        nlp = problem.nlp
-        fn = ca.Function("nbo_J", [nlp["x"], nlp["p"]], [nlp["f"]])
+        fn = problem.objective_fn
         solver = problem.solver
-        if isinstance(solver, LazySolver):  # compiled NLP: J is its nlp_f, 2.6x faster
+        if isinstance(solver, LazySolver) and not problem.n_lifted:
+            # compiled nested NLP: J is its nlp_f, 2.6x faster
             _ = solver.function
             if solver.info is not None and solver.info.compiled:
                 fn = ca.external("nlp_f", str(solver.info.library))
@@ -274,22 +276,26 @@ class SequenceScorer:
         self.base = problem.pack_params(inputs, CommParams.none(st))
         positions = problem.positions(self.x, self.base)
         self.options = [comm_options(agent, N, L, step, k) for k in range(H)]
+        paths = plan_paths(positions, sc.comm_range, agent)
         # the parameter change each single decision makes, through the one encoding
-        # (encode_comm + pack_params are linear in the comm parameters, so they add up)
-        self.delta = []
+        # (encode_comm + pack_params are linear in the comm parameters, so they add up);
+        # column offset[k] + o of ``delta`` is option o of step k
+        self.offset = np.cumsum([0] + [len(opts) for opts in self.options[:-1]])
+        self.delta = np.zeros((len(self.base), sum(len(opts) for opts in self.options)))
         for k, opts in enumerate(self.options):
-            cols = np.zeros((len(self.base), len(opts)))
             for o, d in enumerate(opts):
                 if d is not None:
                     alone = tuple(d if n == k else None for n in range(H))
-                    comm = encode_comm(st, agent, alone, positions, sc.comm_range)
-                    cols[:, o] = problem.pack_params(inputs, comm) - self.base
-            self.delta.append(cols)
+                    comm = encode_comm(st, agent, alone, positions, sc.comm_range, paths)
+                    delta = problem.pack_params(inputs, comm) - self.base
+                    self.delta[:, self.offset[k] + o] = delta
         self.n_evaluated = 0
         self.seen: dict[tuple[int, ...], float] = {}
 
-    def params(self, indices: Sequence[int]) -> np.ndarray:
-        return self.base + sum(self.delta[k][:, o] for k, o in enumerate(indices))
+    def params(self, batch: Sequence[Sequence[int]]) -> np.ndarray:
+        """Parameter columns (n_p, len(batch)) of a batch of sequences."""
+        columns = np.asarray(batch, int).T + self.offset[:, None]  # (H, n)
+        return self.base[:, None] + self.delta[:, columns].sum(axis=1)
 
     def sequence(self, indices: Sequence[int]) -> CommSequence:
         return tuple(self.options[k][o] for k, o in enumerate(indices))
@@ -301,7 +307,7 @@ class SequenceScorer:
         """Costs of a batch of sequences (index tuples); every result is remembered."""
         todo = [i for i in dict.fromkeys(batch) if i not in self.seen]
         if todo:
-            params = np.stack([self.params(i) for i in todo], axis=1)
+            params = self.params(todo)
             self.n_evaluated += len(todo)
             costs = _objective_map(self.problem, len(todo))(self.x, params)
             self.seen.update(zip(todo, np.asarray(costs).ravel().tolist(), strict=True))
@@ -387,13 +393,14 @@ def fast_search(
     st, sc = fp.structure, fp.scenario
     H = st.horizon
     guess_positions = fp.positions(xg, fp.pack_params(fin, CommParams.none(st)))
+    guess_paths = plan_paths(guess_positions, sc.comm_range, fagent)
 
     tried: dict[CommSequence, tuple | None] = {}
     failed, iterations, statuses, n_scored = 0, 0, set(), 0
 
     def solve(seq: CommSequence):
         nonlocal failed, iterations
-        comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range)
+        comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range, guess_paths)
         sol = fp.solve(fp.pack_params(fin, comm), xg)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)

@@ -1,6 +1,7 @@
 """The NBO NLP: objective vs the independent numpy reference, feasibility of IPOPT's solution,
 and the exhaustive search's minimum."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -205,3 +206,43 @@ def test_limited_memory_hessian_reaches_the_exact_hessians_optimum(tiny):
         a, b = exact.solve(p, x0), lbfgs.solve(p, x0)
         assert a.success and b.success
         assert b.objective == pytest.approx(a.objective, rel=1e-6)
+
+
+@pytest.mark.parametrize("own_sensor_only", [False, True])
+def test_lifted_formulation_solves_the_same_problem(three_uav, own_sensor_only):
+    """solver.formulation: lifted makes every covariance update's result (and each message's
+    sender position) a variable with its defining equality. At the start its NLP has the
+    nested objective, zero lifted defects, and IPOPT reaches the nested optimum; the exact
+    Hessian is several times smaller."""
+    sc = replace(three_uav, **{"planner.horizon": 3, "planner.history": 1})
+    st = ProblemStructure(3, 2, 3, 1, own_sensor_only=own_sensor_only)
+    nested = build_problem(replace(sc, **{"solver.formulation": "nested"}), st)
+    lifted = build_problem(replace(sc, **{"solver.formulation": "lifted"}), st)
+    assert nested.n_lifted == 0 and lifted.n_lifted > 0 and lifted.n_x == nested.n_x
+    # per step: one block of 10 entries per booked sensor update and message per target,
+    # plus the message's 2-D sender position
+    updates = 1 if own_sensor_only else 3
+    assert lifted.n_lifted == 3 * (2 * (updates + 1) * 10 + 2)
+    rng = np.random.default_rng(5)
+    for seq in [((1, 0), None, (2, 1)), ((2, 0), (1, 1), (1, 0))]:
+        inputs = random_inputs(nested, rng, agent=0, beta=0.5)
+        x0 = nested.initial_guess(inputs.uav_states, None)
+        p0 = nested.pack_params(inputs, CommParams.none(st))
+        comm = encode_comm(st, 0, seq, nested.positions(x0, p0), sc.comm_range)
+        p = nested.pack_params(inputs, comm)
+        z0 = lifted.nlp_x0(x0, p)
+        nlp = lifted.nlp
+        f, g = ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])(z0, p)
+        assert float(f) == pytest.approx(nested.objective(x0, p), rel=1e-12)
+        a, b = lifted.g_groups["lifted"]
+        assert np.max(np.abs(np.asarray(g).ravel()[a:b])) < 1e-9 * float(f)
+        sol_n, sol_l = nested.solve(p, x0), lifted.solve(p, x0)
+        assert sol_n.success and sol_l.success
+        assert sol_l.objective == pytest.approx(sol_n.objective, rel=1e-7)
+        assert lifted.objective(sol_l.x, p) == pytest.approx(sol_l.objective, rel=1e-7)
+        np.testing.assert_allclose(lifted.controls(sol_l.x), nested.controls(sol_n.x), atol=1e-4)
+    size = {
+        name: pr.solver.get_function("nlp_hess_l").n_instructions()
+        for name, pr in (("nested", nested), ("lifted", lifted))
+    }
+    assert size["lifted"] < size["nested"] / 2

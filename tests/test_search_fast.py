@@ -147,7 +147,7 @@ def test_scorer_costs_are_true_costs(scene):
     scorer = SequenceScorer(problem, inputs, 0, 3, x)
     all_indices = list(itertools.product(*[range(len(o)) for o in scorer.options]))
     assert len(all_indices) == 27
-    got = scorer.costs(np.stack([scorer.params(i) for i in all_indices], axis=1))
+    got = scorer.costs(scorer.params(all_indices))
     for idx, cost in zip(all_indices, got, strict=True):
         want, _, _ = true_cost(problem, x, inputs, 0, scorer.sequence(idx))
         assert cost == pytest.approx(want, rel=1e-12)
