@@ -21,10 +21,11 @@ match (truncated, overwritten, half written) or that fails to load is detected, 
 rebuilt. Builds are serialised per key with a file lock, and files appear atomically
 (``os.replace``), so concurrent processes never load a partial library.
 
-When compilation is used is set by the environment variable ``NBO_COMPILE``:
-``1`` compile on first use (and cache), ``0`` / unset never (uncompiled solver, the default:
-a fresh machine and the test suite never wait for a compiler). With no C compiler on PATH
-the uncompiled solver is used whatever ``NBO_COMPILE`` says.
+Compiling is on by default: the first solve of a structure compiles it (a notice on
+stderr says so; ~40-100 s of gcc for two_uav, once per machine), every later process loads
+the cached library. ``NBO_COMPILE=0`` (or ``off``/``no``/``false``) switches it off, e.g.
+for the test suite, which never waits for a compiler. With no C compiler on PATH the
+uncompiled solver is used whatever ``NBO_COMPILE`` says.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -56,8 +58,9 @@ FORMAT = 1  # bump when the cache layout changes
 
 
 def compile_enabled() -> bool:
-    """True when ``NBO_COMPILE`` asks for compiled solvers (``1``, ``on``, ``yes``)."""
-    return os.environ.get(COMPILE_ENV, "0").strip().lower() in ("1", "on", "yes", "true")
+    """True unless ``NBO_COMPILE`` switches compiled solvers off (``0``, ``off``, ``no``,
+    ``false``)."""
+    return os.environ.get(COMPILE_ENV, "1").strip().lower() not in ("0", "off", "no", "false")
 
 
 def cache_dir() -> Path:
@@ -123,17 +126,21 @@ def _valid(library: Path, meta: Path, key: str) -> bool:
 
 
 def _compile(
-    solver: ca.Function, name: str, library: Path, meta: Path, key: str, cc: str, flags
+    function: ca.Function, name: str, library: Path, meta: Path, key: str, cc: str, flags
 ) -> None:
-    """Generate C for ``solver``'s functions and build ``library`` (atomically)."""
+    """Generate C for ``function`` (an nlpsol: the functions it calls) and build ``library``
+    (atomically)."""
     directory = library.parent
     begin = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=".build_", dir=directory) as tmp:
         source = f"{name}.c"
         cwd = os.getcwd()
-        os.chdir(tmp)  # generate_dependencies writes into the working directory
+        os.chdir(tmp)  # the code generators write into the working directory
         try:
-            solver.generate_dependencies(source)
+            if function.is_a("Nlpsol", True):
+                function.generate_dependencies(source)
+            else:
+                function.generate(source)
         finally:
             os.chdir(cwd)
         built = Path(tmp) / library.name
@@ -162,6 +169,51 @@ def _hessian_instructions(solver: ca.Function) -> int:
         return int(solver.get_function("nlp_hess_l").n_instructions())
     except RuntimeError:  # no exact Hessian (e.g. limited-memory): judge by the gradient
         return int(solver.get_function("nlp_grad_f").n_instructions())
+
+
+def compiled_function(
+    function: ca.Function, directory: Path | None = None, flags: tuple[str, ...] | None = None
+) -> tuple[ca.Function, CompileInfo]:
+    """``function`` (an SX Function without derivatives, e.g. the nested objective the fast
+    search scores candidates with) as compiled C, cached like the solvers; the function
+    itself when there is no compiler or the build fails."""
+    start = time.perf_counter()
+    flags = DEFAULT_FLAGS if flags is None else tuple(flags)
+    h = hashlib.sha256()
+    h.update(f"nbo_casadi-function-{FORMAT}|casadi-{ca.__version__}|".encode())
+    h.update(function.serialize().encode())
+    h.update(" ".join(flags).encode())
+    key, name = h.hexdigest(), function.name()
+    directory = Path(directory) if directory is not None else cache_dir()
+    cc = find_compiler()
+
+    def plain(reason: str):
+        return function, CompileInfo(False, False, False, key, None, 0.0, reason)
+
+    if cc is None:
+        return plain("no C compiler found (set CC or install gcc)")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return plain(f"cache folder {directory} not writable: {exc.strerror}")
+    library, meta = _paths(directory, name, key)
+    hit = rebuilt = False
+    with _Lock(directory / f"{library.stem}.lock"):
+        if library.exists() or meta.exists():
+            hit = _valid(library, meta, key)
+            if not hit:
+                rebuilt = True
+                for path in (library, meta):
+                    path.unlink(missing_ok=True)
+        try:
+            if not hit:
+                _compile(function, name, library, meta, key, cc, flags)
+            compiled = ca.external(name, str(library))
+        except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+            for path in (library, meta):
+                path.unlink(missing_ok=True)
+            return plain(f"compilation failed: {exc}")
+    return compiled, CompileInfo(True, hit, rebuilt, key, library, time.perf_counter() - start)
 
 
 class _Lock:
@@ -242,6 +294,12 @@ def compiled_nlpsol(
                 f"too large to compile ({size} Hessian instructions > {max_instructions})",
             )
         try:
+            print(
+                f"nbo_casadi: compiling an NLP to C once ({size} Hessian instructions; cached"
+                f" in {directory}; NBO_COMPILE=0 skips it) ...",
+                file=sys.stderr,
+                flush=True,
+            )
             _compile(uncompiled, name, library, meta, key, cc, flags)
             solver = ca.nlpsol(name, "ipopt", str(library), options)
         except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from nbo_casadi.scenario import load_scenario, replace
+
+# the suite never waits for gcc: uncompiled NLPs (also in the CLI subprocesses it starts);
+# the compile tests build their own small libraries explicitly
+os.environ["NBO_COMPILE"] = "0"
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

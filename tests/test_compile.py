@@ -143,13 +143,14 @@ def test_without_a_compiler_the_uncompiled_solver_is_used(problem, params, tmp_p
     assert f == f_ref and np.array_equal(x, x_ref)
 
 
-def test_compile_is_opt_in(monkeypatch):
+def test_compile_is_on_by_default_and_can_be_switched_off(monkeypatch):
     monkeypatch.delenv(cc.COMPILE_ENV, raising=False)
-    assert not cc.compile_enabled()
+    assert cc.compile_enabled()
+    for off in ("0", "off", "No", "false "):
+        monkeypatch.setenv(cc.COMPILE_ENV, off)
+        assert not cc.compile_enabled()
     monkeypatch.setenv(cc.COMPILE_ENV, "1")
     assert cc.compile_enabled()
-    monkeypatch.setenv(cc.COMPILE_ENV, "0")
-    assert not cc.compile_enabled()
 
 
 @needs_compiler
@@ -175,3 +176,24 @@ def test_too_large_problems_stay_uncompiled(problem, tmp_path):
     assert not info.compiled and "too large" in info.reason
     assert list(tmp_path.glob("*.so")) == []
     assert solver.get_function("nlp_hess_l").class_name() == "SXFunction"
+
+
+@needs_compiler
+def test_compiled_function_matches_and_is_cached(problem, params, tmp_path):
+    """The fast search scores candidates with the nested objective compiled on its own
+    (the lifted NLP's f is not J): same values as the SX function, reused from the cache,
+    rebuilt when the library is damaged."""
+    p, x0 = params
+    fn = problem.objective_fn
+    compiled, info = cc.compiled_function(fn, tmp_path, FLAGS)
+    assert info.compiled and not info.cache_hit
+    assert float(compiled(x0, p)) == pytest.approx(float(fn(x0, p)), rel=1e-12)
+    batch = np.column_stack([p, p * 1.01])
+    np.testing.assert_allclose(compiled.map(2)(x0, batch), fn.map(2)(x0, batch), rtol=1e-12)
+    again, info2 = cc.compiled_function(fn, tmp_path, FLAGS)
+    assert info2.cache_hit and info2.library == info.library
+    info.library.unlink()  # a new file (the loaded library's pages stay mapped)
+    info.library.write_bytes(b"not a library")
+    rebuilt, info3 = cc.compiled_function(fn, tmp_path, FLAGS)
+    assert info3.compiled and info3.rebuilt and not info3.cache_hit
+    assert float(rebuilt(x0, p)) == pytest.approx(float(fn(x0, p)), rel=1e-12)
