@@ -5,41 +5,41 @@ parameters (relay paths fixed at the warm-start positions), then the true cost i
 re-evaluated at the solved positions with Dijkstra path lengths. The lowest true cost wins.
 
 ``exhaustive`` enumerates all (1 + (N-1)(L+1))^H sequences: exact, exponential.
-``fast`` (the default) searches them locally and solves up to ``max_solves`` = 3 NLPs:
-polynomial (86 % same first action as exhaustive, mean cost gap 0.34 %; README.md).
+``fast`` (the default) searches them locally from two starts and solves up to
+``max_solves`` = 5 NLPs: polynomial (README.md "Performance" has its quality table).
 
-Design of ``fast``, from measurements (two_uav, H = 6, 2-core machine shared with other
-jobs; CPU times are the process's own, ``tools/bench.py`` prints the current table):
+Design of ``fast``, from measurements (two_uav, H = 6, 2-core machine; CPU times are the
+process's own; ``tools/bench.py`` prints the current table):
 
-- Where the time goes. One IPOPT solve of the world-frame NLP took ~36 ms, 14 iterations;
-  70 % of it was the exact Hessian of the covariance recursion (403 k SX instructions,
-  dense in the 2 N H planned positions), evaluated by CasADi's virtual machine. Function
-  values and gradients were < 5 %; IPOPT itself (MUMPS on a 125-row KKT system, inertia
-  corrections) ~0.5 ms per iteration. Python around it: negligible. IPOPT options did not
-  help: limited-memory Hessian 41-66 iterations (slower), adaptive mu 13 vs 14 iterations,
-  warm start of x or multipliers 14-25 iterations; CasADi's SQP (qrqp, qpOASES, OSQP,
-  DAQP) did not converge reliably on this nonconvex NLP.
-- Agent frame (:class:`AgentFrame`): in a decentralized plan only the agent's own sensor is
-  booked; building that structurally (the agent as UAV 0) drops N-1 sensor updates per step
-  and target: Hessian 236 k instructions, a solve ~31 ms -> used by both searches.
-- Compiled NLP (``nbo_casadi.compile``, opt-in ``NBO_COMPILE=1``): the Hessian costs 0.13 ms
-  instead of ~2 ms, a solve ~9-11 ms CPU; the rest is IPOPT. Costs ~60-100 s of gcc once
-  per structure (cached on disk).
-- So a decision can afford 1-3 NLP solves, and the comm search must rank candidates
-  without the NLP. :class:`SequenceScorer` evaluates the true cost J(x, sequence) of many
-  sequences on one fixed joint trajectory x in one vectorised CasADi call (``map``; ~20 us
-  per candidate). A best-improvement local search over single-step changes and swaps of two
-  steps' decisions (O(H (N L + H)) candidates per move) finds a cheap sequence on that
-  trajectory. Alternation: search on the warm start, solve the NLP for the pick, search
-  again on the solved trajectory (from the pick and from silence), solve the cheapest
-  unsolved picks there, up to ``max_solves``; the lowest true cost wins. On its own
-  trajectory the incumbent is favoured (the trajectory was optimised for it), which is why
-  a fixed-trajectory ranking can only shortlist, and why the NLPs decide.
-- What it cannot see: a sequence whose value appears only after the kinematics adapt to it
-  (at high beta the NLP moves the UAVs together to make links cheap); ranking all 729 L = 1
-  sequences on a fixed trajectory put the exhaustive optimum first in 3 of 5 snapshots and
-  within the top 6 in all. The quality numbers (same first action, cost gap) per beta and
-  per ``max_solves`` are in the benchmark's table and README.md ("Performance").
+- Where the time goes. A compiled (``nbo_casadi.compile``) agent-frame solve takes ~9 ms
+  CPU, 13-15 IPOPT iterations; IPOPT's own work (~0.4 ms per iteration: MUMPS on the KKT
+  system, line search) is most of it, the exact Hessian 0.13 ms per call. No IPOPT option
+  measured helped (adaptive mu, mu_init, max_soc, MUMPS scaling/ordering, no lam_p,
+  limited-memory Hessian: 41-66 iterations). CasADi's SQP methods did not converge
+  reliably on this nonconvex NLP. So a decision can afford a handful of NLP solves, and
+  the comm search must rank candidates without the NLP.
+- Agent frame (:class:`AgentFrame`): a decentralized plan books only the agent's own
+  sensor; building that structurally (the agent as UAV 0) drops N-1 sensor updates per step
+  and target (Hessian 403 k -> 236 k instructions on two_uav). Both searches use it.
+- :class:`SequenceScorer` evaluates the true cost J(x, sequence) of many sequences on one
+  fixed joint trajectory x in one vectorised CasADi call (``map`` of the compiled J; a few
+  us per candidate). A best-improvement local search over single-step changes and swaps of
+  two steps' decisions (O(H (N L + H)) candidates per move) finds a cheap sequence on that
+  trajectory.
+- Two basins. On 228 cached snapshots (beta 1, 50, 100; ``tools/bench.py`` quality set)
+  the misses of a single alternation from the warm start (86 % same first action, 3 solves)
+  were nearly all plans where exhaustive talks more, often over the last steps: the UAVs
+  close in at the end of the horizon to make those messages cheap, which no
+  fixed-trajectory score sees. So the search starts twice: from the local-search pick on
+  the warm start, and from "talk every step" (each step's best single message), whose
+  solved trajectory already closes in. Each incumbent's trajectory is searched again and
+  its cheaper picks are solved, then the incumbent's runners-up on its own trajectory
+  (messages moved by a step pay only after the kinematics adapt). Same first action:
+  89.9 / 94.7 / 96.9 % with 3 / 4 / 5 solves (mean cost gap 0.12 / 0.07 / 0.04 %).
+- Tried and dropped: a comm-relaxed NLP (message weights in [0, 1], each gating its own
+  update; the trace is concave in the weights, so its optima came out one-hot in 228 of
+  228 snapshots): alone 79.4 % same first action, with the warm-start alternation 86.8 %:
+  it falls into the same quiet basin, at ~2x the iterations of a plain solve.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from dataclasses import replace as _replace
 import casadi as ca
 import numpy as np
 
-from .compile import LazySolver
+from .compile import LazySolver, compiled_function
 from .nbo import (
     CommParams,
     CommSequence,
@@ -240,11 +240,12 @@ def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
     if entry is None or entry[0] is not problem:
         fn = problem.objective_fn
         solver = problem.solver
-        if isinstance(solver, LazySolver) and not problem.n_lifted:
-            # compiled nested NLP: J is its nlp_f, 2.6x faster
+        if isinstance(solver, LazySolver) and solver.compiled:  # NBO_COMPILE=1
             _ = solver.function
-            if solver.info is not None and solver.info.compiled:
-                fn = ca.external("nlp_f", str(solver.info.library))
+            if not problem.n_lifted and solver.info is not None and solver.info.compiled:
+                fn = ca.external("nlp_f", str(solver.info.library))  # nested: J is nlp_f
+            else:  # the lifted NLP's f is not J: J compiled on its own (seconds of gcc)
+                fn, _info = compiled_function(fn)
         entry = (problem, fn, {})
         _MAPS[id(problem)] = entry
     _, fn, maps = entry
@@ -371,14 +372,17 @@ def fast_search(
     step: int,
     x_guess: np.ndarray,
     keep_all: bool = False,
-    max_solves: int = 3,
+    max_solves: int = 5,
 ) -> Plan:
-    """Alternate comm and kinematics (design and numbers in the module docstring).
+    """Alternate comm and kinematics from two starts (design and numbers in the module
+    docstring).
 
-    1. local search over comm sequences on the warm-start trajectory (no NLP): pick s1;
-    2. solve the NLP for s1; local search again on the solved trajectory, from s1 and from
-       silence; the cheapest sequences found there that are not solved yet are solved next,
-       until ``max_solves`` NLPs; a newly best plan's trajectory is searched again.
+    1. Two seeds, each solved as an NLP: the local-search pick on the warm-start trajectory
+       (the quiet basin), and "talk every step" (each step's best single message on that
+       trajectory: the basin where the UAVs close in to make messages cheap).
+    2. Each solved incumbent's own trajectory is searched again from its sequence; the
+       picks that are cheaper there than the incumbent are solved next, cheapest first,
+       and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
     The lowest true cost of the solved candidates wins. Every NLP is solved from ``x_guess``
     with the relay paths fixed at the guess positions, exactly as :func:`exhaustive_search`
     solves it, so when both pick the same sequence they return the same plan."""
@@ -415,38 +419,46 @@ def fast_search(
         done = [(seq, v) for seq, v in tried.items() if v is not None]
         return min(done, key=lambda item: item[1][1]) if done else None
 
+    # the two seeds, from the warm-start trajectory
     scorer = SequenceScorer(fp, fin, fagent, step, xg)
-    indices, _ = scorer.descend([0] * H)
+    quiet, _ = scorer.descend([0] * H)
+    singles = [  # each step's best message alone (its option index; 0 = none available)
+        min(
+            range(1, len(scorer.options[k])),
+            key=lambda o, k=k: scorer.cost([o if n == k else 0 for n in range(H)]),
+            default=0,
+        )
+        for k in range(H)
+    ]
     n_scored += scorer.n_evaluated
-    queue = [scorer.sequence(indices)]
-    searched: set[CommSequence] = set()
+    queue = list(dict.fromkeys([scorer.sequence(quiet), scorer.sequence(singles)]))
+    searched: dict[CommSequence, SequenceScorer] = {}
     while queue and len(tried) < max_solves:
-        seq = queue.pop(0)
-        if seq in tried:
-            continue
-        solve(seq)
-        incumbent = best_solved()
-        if incumbent is None or incumbent[0] in searched:
-            continue
-        # search again on the best trajectory so far; queue its cheapest unsolved picks
-        best_seq, (sol, *_rest) = incumbent
-        searched.add(best_seq)
-        scorer = SequenceScorer(fp, fin, fagent, step, sol.x)
-        start_idx = [scorer.options[k].index(d) for k, d in enumerate(best_seq)]
-        scorer.descend(start_idx)
-        scorer.descend([0] * H)
-        n_scored += scorer.n_evaluated
-        picks = [scorer.sequence(i) for i in scorer.ranked() if scorer.sequence(i) not in tried]
-        # the first step's decision is the one applied: solve the best pick of every first
-        # decision not solved yet before the runners-up of a first decision already solved
-        covered = {seq[0] for seq, v in tried.items() if v is not None}
-        diverse = []
-        for pick in picks:
-            if pick[0] not in covered:
-                diverse.append(pick)
-                covered.add(pick[0])
-        rest = [pick for pick in picks if pick not in diverse]
-        queue = (diverse + rest)[: max(max_solves - len(tried), 0)]
+        for seq in queue:
+            if seq not in tried and len(tried) < max_solves:
+                solve(seq)
+        # search each solved incumbent's own trajectory; its cheaper picks are solved next
+        picks: list[tuple[float, CommSequence]] = []
+        for seq, result in list(tried.items()):
+            if result is None or seq in searched:
+                continue
+            scorer = searched[seq] = SequenceScorer(fp, fin, fagent, step, result[0].x)
+            indices, cost = scorer.descend([scorer.options[k].index(d) for k, d in enumerate(seq)])
+            n_scored += scorer.n_evaluated
+            pick = scorer.sequence(indices)
+            if pick not in tried:
+                picks.append((cost, pick))
+        queue = [pick for _, pick in sorted(picks)]
+    # budget left: the incumbent's runners-up on its own trajectory, which may pay once
+    # the kinematics adapt (e.g. a message moved by a step)
+    incumbent = best_solved()
+    if incumbent is not None and incumbent[0] in searched:
+        scorer = searched[incumbent[0]]
+        for indices in scorer.ranked():
+            if len(tried) >= max_solves:
+                break
+            if scorer.sequence(indices) not in tried:
+                solve(scorer.sequence(indices))
     silent = (None,) * H
     if best_solved() is None and silent not in tried:
         solve(silent)  # the searched picks failed: the silent plan is the safe fallback

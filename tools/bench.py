@@ -176,7 +176,7 @@ def bench_timing(snaps: dict, n_exhaustive: dict) -> dict:
     return out
 
 
-BUDGETS = (2, 3, 5)  # max_solves of the fast search compared in the quality section
+BUDGETS = (3, 4, 5)  # max_solves of the fast search compared in the quality section
 
 
 def _quality_item(item):
