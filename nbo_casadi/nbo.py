@@ -23,6 +23,15 @@ Nominal belief, per target m and plan step k = 0..H-1:
     c_k      = sum_m Tr P+_{m,k+1} + beta alpha D_k,   J = sum_k c_k
 with D_k the smooth length of the fixed relay path at the planned positions of step k, and
 each used link constrained to stay shorter than d_c (k >= 1; at k = 0 positions are known).
+
+Formulation (``solver.formulation``). ``nested``: P+ is one expression of (x, p) through the
+whole recursion, so the exact Hessian is dense in every planned position and its size grows
+fast with N and M (two_uav 0.24 M SX instructions, N = M = 8 3.2 M). ``lifted``: the result
+of every covariance update (its 10 independent entries) and each step's message-sender
+position become variables z with the equalities z = update(previous z, ...), so the
+Hessian is a sum of small blocks (N = M = 8: 0.17 M). Plans keep the (controls, states)
+vector x; the solver starts z where x puts it (:meth:`NBOProblem.nlp_x0`). ``auto`` lifts
+from N M >= LIFTED_FROM_SENSOR_PAIRS, where the nested Hessian is too large to compile.
 """
 
 from __future__ import annotations
@@ -43,7 +52,7 @@ from .sensor import measurement_covariance
 from .targets import cv_model
 from .tracker import covariance_update
 
-LIFTED_FROM_SENSOR_PAIRS = 16  # auto formulation: N M from which the NLP is lifted
+LIFTED_FROM_SENSOR_PAIRS = 12  # auto formulation: N M from which the NLP is lifted
 LINK_EPS = 1.0  # m: below this distance the NLP's link length is a smooth quadratic
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -466,8 +475,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
 def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     """Whether the NLP uses the lifted formulation (``solver.formulation``; ``auto``: lifted
-    from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on, where the nested Hessian grows
-    too large to pay)."""
+    from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
+    the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
+    and solve faster nested)."""
     choice = dict(scenario.solver).get("formulation", "nested")
     if choice == "auto":
         return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS

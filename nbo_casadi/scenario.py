@@ -89,7 +89,7 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         str,
         "auto",
         _one_of("nested", "lifted", "auto"),
-        "NLP form: nested covariance recursion, lifted (covariances as variables), or auto",
+        "NLP form: nested, lifted (covariances as variables), auto (lifted from N M >= 12)",
     ),
 }
 UAV_KEYS = {"x": "p [m]", "y": "q [m]", "speed": "V [m/s]", "heading_deg": "theta [deg, from +x]"}

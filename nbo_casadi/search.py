@@ -34,8 +34,10 @@ process's own; ``tools/bench.py`` prints the current table):
   the warm start, and from "talk every step" (each step's best single message), whose
   solved trajectory already closes in. Each incumbent's trajectory is searched again and
   its cheaper picks are solved, then the incumbent's runners-up on its own trajectory
-  (messages moved by a step pay only after the kinematics adapt). Same first action:
-  89.9 / 94.7 / 96.9 % with 3 / 4 / 5 solves (mean cost gap 0.12 / 0.07 / 0.04 %).
+  (messages moved by a step pay only after the kinematics adapt). Same first action on
+  those 228 snapshots: 89.9 / 94.7 / 96.9 % with 3 / 4 / 5 solves (mean cost gap 0.12 /
+  0.07 / 0.04 %); on the benchmark's own snapshots (runs driven by this search): 93.0 /
+  96.5 / 98.2 % (0.048 / 0.025 / 0.018 %). A decision costs ~88 ms compiled (5 solves).
 - Tried and dropped: a comm-relaxed NLP (message weights in [0, 1], each gating its own
   update; the trace is concave in the weights, so its optima came out one-hot in 228 of
   228 snapshots): alone 79.4 % same first action, with the warm-start alternation 86.8 %:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace as replace_dc
 
 import casadi as ca
 import numpy as np
@@ -344,3 +345,37 @@ def test_cli_bad_scenario_names_file_and_key(tmp_path, capsys):
     err = capsys.readouterr().err
     assert str(bad) in err and "planner.horizon" in err
     assert inspect_main([str(tmp_path / "missing.yaml")]) == 2
+
+
+def test_lifted_nlp_is_named_and_exported_with_its_lifted_start(tiny, tmp_path):
+    """With solver.formulation: lifted, the inspected NLP is the lifted one: every variable
+    and constraint named once, and the exported x0 (plan + lifted values) reproduces the
+    solve when fed to the saved solver."""
+    lifted = replace(tiny, **{"solver.formulation": "lifted"})
+    path = tmp_path / "lifted.yaml"
+    path.write_text(yaml.safe_dump(lifted.to_dict()))
+    st = ProblemStructure(tiny.n_uavs, tiny.n_targets, tiny.horizon, tiny.history)
+    problem = build_problem(lifted, st)
+    assert problem.n_lifted > 0
+    xn, gn = x_names(problem), g_names(problem)
+    for names, n in ((xn, len(problem.lbx)), (gn, len(problem.lbg))):
+        assert len(names) == n and len(set(names)) == n and all(names)
+    out = tmp_path / "exp"
+    assert inspect_main([str(path), "--step", "1", "--export", str(out), "--agent", "1"]) == 0
+    desc = json.loads((out / "nbo_problem.json").read_text())
+    assert len(desc["x0"]) == len(desc["lbx"]) == len(desc["variables"])
+    assert "lifted" in {v["group"] for v in desc["variables"]}
+    frame = build_problem(lifted, replace_dc(st, own_sensor_only=True))  # what nbo solves
+    assert len(frame.lbx) == len(desc["x0"])
+    solver = ca.Function.load(str(out / "nbo_solver.casadi"))
+
+    def vec(name, inf):
+        return np.array([inf if v is None else v for v in desc[name]], float)
+
+    bounds = {k: vec(k, -np.inf if k.startswith("lb") else np.inf) for k in ("lbx", "ubx")}
+    bounds |= {k: vec(k, -np.inf if k.startswith("lb") else np.inf) for k in ("lbg", "ubg")}
+    sol = solver(x0=desc["x0"], p=desc["p"], **bounds)
+    plan_x0 = np.array(desc["x0"])[: frame.n_x]
+    np.testing.assert_allclose(frame.nlp_x0(plan_x0, desc["p"]), desc["x0"], rtol=1e-12)
+    direct = frame.solve(np.array(desc["p"]), plan_x0)
+    assert float(sol["f"]) == pytest.approx(direct.objective, rel=1e-10)
