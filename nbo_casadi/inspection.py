@@ -26,6 +26,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .compile import LazySolver
 from .kinematics import CONTROL_SIZE, STATE_SIZE
 from .nbo import NBOProblem, SolveResult
 from .network import comm_graph, pair_index, shortest_path
@@ -77,6 +78,23 @@ def capture_solves(solve: bool):
         yield records
     finally:
         NBOProblem.solve = original
+
+
+_SYMBOLIC: dict[int, tuple[NBOProblem, ca.Function]] = {}
+
+
+def symbolic_solver(problem: NBOProblem) -> ca.Function:
+    """The problem's IPOPT solver over its SX functions: the solver itself, or for a
+    compiled one (whose functions are a C library) the same NLP and options uncompiled,
+    so that instruction counts, sparsity, ``.casadi`` export and C generation all work."""
+    solver = problem.solver
+    if not (isinstance(solver, LazySolver) and solver.compiled):
+        return solver
+    entry = _SYMBOLIC.get(id(problem))
+    if entry is None or entry[0] is not problem:
+        entry = (problem, ca.nlpsol("nbo", "ipopt", problem.nlp, problem.options))
+        _SYMBOLIC[id(problem)] = entry
+    return entry[1]
 
 
 # ----- names of every element ------------------------------------------------------------------
@@ -186,7 +204,7 @@ def elements(groups, names, lb=None, ub=None, values=None) -> list[dict]:
 def derivative_structure(problem: NBOProblem) -> dict:
     """Nonzeros of the constraint Jacobian and Lagrangian Hessian IPOPT gets, and the SX
     instruction counts of the functions it evaluates."""
-    s = problem.solver
+    s = symbolic_solver(problem)
     jac = s.get_function("nlp_jac_g").sparsity_out(1)
     hess_triu = s.get_function("nlp_hess_l").sparsity_out(0)
     n_diag = sum(1 for r, c in zip(*hess_triu.get_triplet(), strict=True) if r == c)
@@ -209,6 +227,28 @@ def derivative_structure(problem: NBOProblem) -> dict:
         "instructions": {name: s.get_function(name).n_instructions() for name in ORACLE},
         "function_class": {name: s.get_function(name).class_name() for name in ORACLE},
     }
+
+
+def formulation(problem: NBOProblem) -> str:
+    """How the covariance recursion enters the NLP (``solver.formulation``)."""
+    if not problem.n_lifted:
+        return "nested: the covariance recursion is one expression of x and p"
+    return (
+        f"lifted: {problem.n_lifted} variables (every covariance update's 10 entries and each "
+        "message's sender position), each defined by an equality in group 'lifted'"
+    )
+
+
+def solver_code(problem: NBOProblem) -> str:
+    """Whether IPOPT calls compiled C or CasADi's SX virtual machine."""
+    solver = problem.solver
+    if isinstance(solver, LazySolver) and solver.compiled:
+        _ = solver.function  # load (or compile) it now, to report what is used
+        if solver.info is not None and solver.info.compiled:
+            return f"compiled C ({solver.info.library})"
+        reason = solver.info.reason if solver.info is not None else ""
+        return f"CasADi SX virtual machine (not compiled: {reason})"
+    return "CasADi SX virtual machine (NBO_COMPILE=0)"
 
 
 def ipopt_options(problem: NBOProblem) -> dict:
@@ -359,7 +399,8 @@ def inspect(
         # problem UAV j is world UAV uav_order[j] (the agent frame renumbers the planner to 0)
         "uav_order": orders[0],
         "variables": groups_table(problem.x_groups, xn, problem.lbx, problem.ubx),
-        "lifted_covariance": "none: the covariance recursion is an expression of x and p",
+        "formulation": formulation(problem),
+        "solver_code": solver_code(problem),
         "constraints": groups_table(problem.g_groups, gn, problem.lbg, problem.ubg),
         "parameters": groups_table(problem.p_groups, pn, values=records[0].p),
         "derivatives": derivative_structure(problem),
@@ -522,7 +563,8 @@ def format_report(r: dict) -> str:
             out.append(f"  {row['group']:<{width}}  {rng:>12} {row['size']:>5}  {extra}")
 
     section("decision variables", r["variables"])
-    out.append(f"  lifted covariance: {r['lifted_covariance']}")
+    out.append(f"  formulation: {r['formulation']}")
+    out.append(f"  solver code: {r['solver_code']}")
     section("constraints", r["constraints"])
     section("parameters", r["parameters"], with_bounds=False, note=", values of candidate #0")
     d = r["derivatives"]
@@ -596,8 +638,8 @@ def spy(problem: NBOProblem, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    jac = problem.solver.get_function("nlp_jac_g").sparsity_out(1)
-    triu = problem.solver.get_function("nlp_hess_l").sparsity_out(0)
+    jac = symbolic_solver(problem).get_function("nlp_jac_g").sparsity_out(1)
+    triu = symbolic_solver(problem).get_function("nlp_hess_l").sparsity_out(0)
     hess = triu + triu.T
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
     for ax, sp, title, row_groups in (
@@ -629,10 +671,11 @@ def export(problem: NBOProblem, report: dict, capture: Capture, folder: str | Pa
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     solver_path = folder / "nbo_solver.casadi"
-    problem.solver.save(str(solver_path))
+    solver = symbolic_solver(problem)
+    solver.save(str(solver_path))
     gen = ca.CodeGenerator("nbo_nlp.c", {"with_header": True})
     for name in ORACLE:
-        gen.add(problem.solver.get_function(name))
+        gen.add(solver.get_function(name))
     gen.add(problem.cost_terms)
     gen.generate(str(folder) + "/")
     xn, gn, pn = x_names(problem), g_names(problem), p_names(problem)

@@ -6,16 +6,20 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace as replace_dc
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 import yaml
 
+from nbo_casadi import compile as cc
+from nbo_casadi import nbo as nbo_module
 from nbo_casadi import reference
 from nbo_casadi.cli import inspect_main
 from nbo_casadi.inspection import (
     decode_comm,
+    export,
     g_names,
     inspect,
     label,
@@ -379,3 +383,23 @@ def test_lifted_nlp_is_named_and_exported_with_its_lifted_start(tiny, tmp_path):
     np.testing.assert_allclose(frame.nlp_x0(plan_x0, desc["p"]), desc["x0"], rtol=1e-12)
     direct = frame.solve(np.array(desc["p"]), plan_x0)
     assert float(sol["f"]) == pytest.approx(direct.objective, rel=1e-10)
+
+
+@pytest.mark.skipif(cc.find_compiler() is None, reason="no C compiler")
+def test_inspecting_a_compiled_solver_reports_and_exports_the_sx_nlp(tiny, tmp_path, monkeypatch):
+    """Compiling is the default outside the test suite: nbo-inspect must then still count
+    instructions, draw sparsity and export (from the same NLP's SX functions)."""
+    monkeypatch.setenv(cc.COMPILE_ENV, "1")
+    monkeypatch.setenv(cc.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setattr(cc, "DEFAULT_FLAGS", ("-O0",))
+    small = replace(tiny, **{"planner.horizon": 2})
+    nbo_module._cached_build.cache_clear()
+    try:
+        report, problem, records = inspect(small, agent=1, step=1, solve=True)
+        assert report["solver_code"].startswith("compiled C")
+        assert report["derivatives"]["instructions"]["nlp_hess_l"] > 0
+        files = export(problem, report, records[0], tmp_path / "exp")
+        assert Path(files["solver"]).stat().st_size > 0
+        assert "nlp_hess_l" in (tmp_path / "exp" / "nbo_nlp.c").read_text()
+    finally:
+        nbo_module._cached_build.cache_clear()  # later tests build uncompiled again
