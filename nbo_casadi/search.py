@@ -385,6 +385,7 @@ def fast_search(
     2. Each solved incumbent's own trajectory is searched again from its sequence; the
        picks that are cheaper there than the incumbent are solved next, cheapest first,
        and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
+    3. Budget left goes to the best incumbent's runners-up on its own trajectory.
     The lowest true cost of the solved candidates wins. Every NLP is solved from ``x_guess``
     with the relay paths fixed at the guess positions, exactly as :func:`exhaustive_search`
     solves it, so when both pick the same sequence they return the same plan."""
@@ -424,14 +425,17 @@ def fast_search(
     # the two seeds, from the warm-start trajectory
     scorer = SequenceScorer(fp, fin, fagent, step, xg)
     quiet, _ = scorer.descend([0] * H)
-    singles = [  # each step's best message alone (its option index; 0 = none available)
-        min(
-            range(1, len(scorer.options[k])),
-            key=lambda o, k=k: scorer.cost([o if n == k else 0 for n in range(H)]),
-            default=0,
-        )
+    alone = [  # every single message on its own: (step, option, indices)
+        (k, o, tuple(o if n == k else 0 for n in range(H)))
         for k in range(H)
+        for o in range(1, len(scorer.options[k]))
     ]
+    costs = scorer.evaluate([indices for _, _, indices in alone]) if alone else []
+    singles = [0] * H  # each step's best message alone (option index; 0 = none available)
+    for k in range(H):
+        at_k = [(c, o) for (n, o, _), c in zip(alone, costs, strict=True) if n == k]
+        if at_k:
+            singles[k] = min(at_k)[1]
     n_scored += scorer.n_evaluated
     queue = list(dict.fromkeys([scorer.sequence(quiet), scorer.sequence(singles)]))
     searched: dict[CommSequence, SequenceScorer] = {}
@@ -450,7 +454,7 @@ def fast_search(
             pick = scorer.sequence(indices)
             if pick not in tried:
                 picks.append((cost, pick))
-        queue = [pick for _, pick in sorted(picks)]
+        queue = [pick for _, pick in sorted(picks, key=lambda item: item[0])]
     # budget left: the incumbent's runners-up on its own trajectory, which may pay once
     # the kinematics adapt (e.g. a message moved by a step)
     incumbent = best_solved()
