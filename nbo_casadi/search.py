@@ -37,7 +37,11 @@ process's own; ``tools/bench.py`` prints the current table):
   (messages moved by a step pay only after the kinematics adapt). Same first action on
   those 228 snapshots: 89.9 / 94.7 / 96.9 % with 3 / 4 / 5 solves (mean cost gap 0.12 /
   0.07 / 0.04 %); on the benchmark's own snapshots (runs driven by this search): 93.0 /
-  96.5 / 98.2 % (0.048 / 0.025 / 0.018 %). A decision costs ~88 ms compiled (5 solves).
+  96.5 / 98.2 % (0.048 / 0.025 / 0.018 %), ~88 ms compiled with all 5 solves.
+- Runners-up only within ``explore_margin`` = 2 % of the incumbent's cost on its own
+  trajectory: on the cached set the same 96.9 % and 0.041 % mean gap at 3.0 solves per
+  decision on average instead of 5 (margin 0.5 / 1 / 2 / 5 %: 95.6 / 96.1 / 96.9 / 96.9 %,
+  2.3 / 2.6 / 3.0 / 3.9 solves).
 - Tried and dropped: a comm-relaxed NLP (message weights in [0, 1], each gating its own
   update; the trace is concave in the weights, so its optima came out one-hot in 228 of
   228 snapshots): alone 79.4 % same first action, with the warm-start alternation 86.8 %:
@@ -375,6 +379,7 @@ def fast_search(
     x_guess: np.ndarray,
     keep_all: bool = False,
     max_solves: int = 5,
+    explore_margin: float = 0.02,
 ) -> Plan:
     """Alternate comm and kinematics from two starts (design and numbers in the module
     docstring).
@@ -385,7 +390,8 @@ def fast_search(
     2. Each solved incumbent's own trajectory is searched again from its sequence; the
        picks that are cheaper there than the incumbent are solved next, cheapest first,
        and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
-    3. Budget left goes to the best incumbent's runners-up on its own trajectory.
+    3. Budget left goes to the best incumbent's runners-up on its own trajectory, those
+       within ``explore_margin`` (2 %) of its cost there.
     The lowest true cost of the solved candidates wins. Every NLP is solved from ``x_guess``
     with the relay paths fixed at the guess positions, exactly as :func:`exhaustive_search`
     solves it, so when both pick the same sequence they return the same plan."""
@@ -460,8 +466,9 @@ def fast_search(
     incumbent = best_solved()
     if incumbent is not None and incumbent[0] in searched:
         scorer = searched[incumbent[0]]
+        limit = scorer.seen[scorer.ranked()[0]] * (1.0 + explore_margin)
         for indices in scorer.ranked():
-            if len(tried) >= max_solves:
+            if len(tried) >= max_solves or scorer.seen[indices] > limit:
                 break
             if scorer.sequence(indices) not in tried:
                 solve(scorer.sequence(indices))

@@ -174,3 +174,18 @@ def test_fast_in_a_run_is_deterministic(scene):
 
     assert key(a) == key(b)
     assert all(d["n_candidates"] >= 1 for s in a.steps for d in s["decisions"])
+
+
+def test_explore_margin_only_cuts_runner_up_solves(scene):
+    """explore_margin bounds the runner-up stage: a zero margin solves no more NLPs than
+    the default, an unbounded one spends the whole budget, and every variant stays within
+    the stated gap of exhaustive."""
+    problem, inputs, x0 = _case(scene, 1, 50.0)
+    exact = exhaustive_search(problem, inputs, 1, 3, x0)
+    plans = {
+        m: fast_search(problem, inputs, 1, 3, x0, explore_margin=m) for m in (0.0, 0.02, np.inf)
+    }
+    assert plans[0.0].n_candidates <= plans[0.02].n_candidates <= plans[np.inf].n_candidates
+    assert plans[np.inf].n_candidates == 5
+    for plan in plans.values():
+        assert plan.cost <= exact.cost * (1 + GAP) + 1e-9
