@@ -47,7 +47,7 @@ import numpy as np
 from .compile import LazySolver, compile_enabled
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
-from .scenario import Scenario
+from .scenario import SCHEMA, Scenario
 from .sensor import measurement_covariance
 from .targets import cv_model
 from .tracker import covariance_update
@@ -331,11 +331,12 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     # nominal belief and trace terms; ``lift`` marks the points where the lifted formulation
     # (module docstring) makes the intermediate a decision variable
+    weights = [ca.reshape(P["comm_w"][:, k], N, L + 1) for k in range(H)]  # w[g, lag]
+
     def belief(lift):
         traces = ca.SX.zeros(M, H)
         sel_pos = []
-        for k in range(H):
-            w = ca.reshape(P["comm_w"][:, k], N, L + 1)  # w[g, lag]
+        for k, w in enumerate(weights):
             pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
             sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
         for m in range(M):
@@ -352,7 +353,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 for j in [0] if st.own_sensor_only else range(N):
                     Pm = covariance_update(Pm, R(target_xy(k + 1), pos(j, k + 1)), P["sense"][j])
                     Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
-                w = ca.reshape(P["comm_w"][:, k], N, L + 1)
+                w = weights[k]
                 booked = ca.sum1(ca.sum2(w))
                 sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(k - lag) for lag in range(L + 1))
                 Pm = covariance_update(Pm, R(sel_tgt, sel_pos[k]), booked)
@@ -437,7 +438,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "error_on_fail": False,
     }
     nlp = {"x": ca.vertcat(x, z), "p": p, "f": f_nlp, "g": g}
-    if compile_enabled():  # NBO_COMPILE=1: C code, compiled on first solve, cached on disk
+    if compile_enabled():  # the default: C code, compiled on first solve, cached on disk
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:
         solver = ca.nlpsol("nbo", "ipopt", nlp, options)
@@ -478,7 +479,7 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
     and solve faster nested)."""
-    choice = dict(scenario.solver).get("formulation", "nested")
+    choice = dict(scenario.solver).get("formulation", SCHEMA["solver.formulation"][1])
     if choice == "auto":
         return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"

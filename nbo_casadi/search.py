@@ -246,7 +246,7 @@ def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
     if entry is None or entry[0] is not problem:
         fn = problem.objective_fn
         solver = problem.solver
-        if isinstance(solver, LazySolver) and solver.compiled:  # NBO_COMPILE=1
+        if isinstance(solver, LazySolver) and solver.compiled:  # compiling on (default)
             _ = solver.function
             if not problem.n_lifted and solver.info is not None and solver.info.compiled:
                 fn = ca.external("nlp_f", str(solver.info.library))  # nested: J is nlp_f
@@ -306,9 +306,6 @@ class SequenceScorer:
 
     def sequence(self, indices: Sequence[int]) -> CommSequence:
         return tuple(self.options[k][o] for k, o in enumerate(indices))
-
-    def _valid(self, indices: Sequence[int]) -> bool:
-        return all(0 <= o < len(self.options[k]) for k, o in enumerate(indices))
 
     def evaluate(self, batch: list[tuple[int, ...]]) -> np.ndarray:
         """Costs of a batch of sequences (index tuples); every result is remembered."""
@@ -436,12 +433,12 @@ def fast_search(
         for k in range(H)
         for o in range(1, len(scorer.options[k]))
     ]
-    costs = scorer.evaluate([indices for _, _, indices in alone]) if alone else []
-    singles = [0] * H  # each step's best message alone (option index; 0 = none available)
-    for k in range(H):
-        at_k = [(c, o) for (n, o, _), c in zip(alone, costs, strict=True) if n == k]
-        if at_k:
-            singles[k] = min(at_k)[1]
+    if alone:
+        scorer.evaluate([indices for _, _, indices in alone])
+    singles = [  # each step's best message alone (option index; 0 = none available)
+        min(((scorer.seen[i], o) for n, o, i in alone if n == k), default=(0.0, 0))[1]
+        for k in range(H)
+    ]
     n_scored += scorer.n_evaluated
     queue = list(dict.fromkeys([scorer.sequence(quiet), scorer.sequence(singles)]))
     searched: dict[CommSequence, SequenceScorer] = {}
@@ -466,8 +463,9 @@ def fast_search(
     incumbent = best_solved()
     if incumbent is not None and incumbent[0] in searched:
         scorer = searched[incumbent[0]]
-        limit = scorer.seen[scorer.ranked()[0]] * (1.0 + explore_margin)
-        for indices in scorer.ranked():
+        ranked = scorer.ranked()
+        limit = scorer.seen[ranked[0]] * (1.0 + explore_margin)
+        for indices in ranked:
             if len(tried) >= max_solves or scorer.seen[indices] > limit:
                 break
             if scorer.sequence(indices) not in tried:
@@ -477,17 +475,17 @@ def fast_search(
         solve(silent)  # the searched picks failed: the silent plan is the safe fallback
 
     incumbent = best_solved()
-    to_original = frame.sequence_from_frame if frame is not None else (lambda s: s)
     if incumbent is None:
         best = Plan.all_failed(statuses)
     else:
         seq, (sol, cost, trace, comm_terms) = incumbent
-        x = frame.x_from_frame(sol.x) if frame is not None else sol.x
-        best = Plan(x, cost, to_original(seq), sol.status, 0, 0, 0, 0.0, trace, comm_terms)
+        best = Plan(sol.x, cost, seq, sol.status, 0, 0, 0, 0.0, trace, comm_terms)
     best.n_candidates, best.n_failed, best.iterations = len(tried), failed, iterations
     best.n_scored = n_scored
     if keep_all:
-        best.candidates = [(to_original(s), v[1]) for s, v in tried.items() if v is not None]
+        best.candidates = [(s, v[1]) for s, v in tried.items() if v is not None]
+    if frame is not None:
+        best = frame.plan_from_frame(best)
     best.seconds = time.perf_counter() - start
     return best
 
