@@ -38,8 +38,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import casadi as ca
 
@@ -55,6 +57,7 @@ DEFAULT_FLAGS = ("-O1",)
 # of MB): such structures (e.g. 4 UAVs x 4 targets and up) stay uncompiled.
 MAX_COMPILE_INSTRUCTIONS = 500_000
 FORMAT = 1  # bump when the cache layout changes
+T = TypeVar("T")
 
 
 def compile_enabled() -> bool:
@@ -171,6 +174,40 @@ def _hessian_instructions(solver: ca.Function) -> int:
         return int(solver.get_function("nlp_grad_f").n_instructions())
 
 
+def _through_cache(
+    directory: Path, name: str, key: str, load: Callable[[Path], T], build: Callable
+) -> tuple[T | None, bool, bool, Path | None, str]:
+    """The cache protocol of every compiled library (module docstring), under the key's
+    lock: a valid cached library is loaded (a hit); a corrupt or unloadable one is removed
+    (rebuilt) and ``build(library, meta)`` compiles a new one, or returns the reason not to.
+    Returns (loaded library or None, hit, rebuilt, library path, reason when None)."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return None, False, False, None, f"cache folder {directory} not writable: {exc.strerror}"
+    library, meta = _paths(directory, name, key)
+    rebuilt = False
+    with _Lock(directory / f"{library.stem}.lock"):
+        if library.exists() or meta.exists():
+            if _valid(library, meta, key):
+                try:
+                    return load(library), True, False, library, ""
+                except RuntimeError:
+                    pass
+            rebuilt = True  # corrupt or unloadable: remove and build again
+            for path in (library, meta):
+                path.unlink(missing_ok=True)
+        try:
+            reason = build(library, meta)
+            if reason:
+                return None, False, rebuilt, None, reason
+            return load(library), False, rebuilt, library, ""
+        except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+            for path in (library, meta):
+                path.unlink(missing_ok=True)
+            return None, False, rebuilt, None, f"compilation failed: {exc}"
+
+
 def compiled_function(
     function: ca.Function, directory: Path | None = None, flags: tuple[str, ...] | None = None
 ) -> tuple[ca.Function, CompileInfo]:
@@ -184,36 +221,22 @@ def compiled_function(
     h.update(function.serialize().encode())
     h.update(" ".join(flags).encode())
     key, name = h.hexdigest(), function.name()
-    directory = Path(directory) if directory is not None else cache_dir()
     cc = find_compiler()
 
-    def plain(reason: str):
-        return function, CompileInfo(False, False, False, key, None, 0.0, reason)
+    def build(library: Path, meta: Path) -> str:
+        if cc is None:
+            return "no C compiler found (set CC or install gcc)"
+        _compile(function, name, library, meta, key, cc, flags)
+        return ""
 
-    if cc is None:
-        return plain("no C compiler found (set CC or install gcc)")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return plain(f"cache folder {directory} not writable: {exc.strerror}")
-    library, meta = _paths(directory, name, key)
-    hit = rebuilt = False
-    with _Lock(directory / f"{library.stem}.lock"):
-        if library.exists() or meta.exists():
-            hit = _valid(library, meta, key)
-            if not hit:
-                rebuilt = True
-                for path in (library, meta):
-                    path.unlink(missing_ok=True)
-        try:
-            if not hit:
-                _compile(function, name, library, meta, key, cc, flags)
-            compiled = ca.external(name, str(library))
-        except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
-            for path in (library, meta):
-                path.unlink(missing_ok=True)
-            return plain(f"compilation failed: {exc}")
-    return compiled, CompileInfo(True, hit, rebuilt, key, library, time.perf_counter() - start)
+    directory = Path(directory) if directory is not None else cache_dir()
+    compiled, hit, rebuilt, library, reason = _through_cache(
+        directory, name, key, lambda path: ca.external(name, str(path)), build
+    )
+    seconds = time.perf_counter() - start
+    if compiled is None:
+        return function, CompileInfo(False, False, rebuilt, key, None, seconds, reason)
+    return compiled, CompileInfo(True, hit, rebuilt, key, library, seconds)
 
 
 class _Lock:
@@ -253,60 +276,34 @@ def compiled_nlpsol(
     key = structure_key(nlp, options, flags)
     directory = Path(directory) if directory is not None else cache_dir()
     cc = compiler or find_compiler()
+    uncompiled: ca.Function | None = None  # built once, for the size check and the fallback
 
-    def plain(reason: str):
-        solver = ca.nlpsol(name, "ipopt", nlp, options)
-        return solver, CompileInfo(
-            False, False, False, key, None, time.perf_counter() - start, reason
-        )
-
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return plain(f"cache folder {directory} not writable: {exc.strerror}")
-    library, meta = _paths(directory, name, key)
-    rebuilt = False
-    with _Lock(directory / f"{library.stem}.lock"):
-        if library.exists() or meta.exists():
-            if _valid(library, meta, key):
-                try:
-                    solver = ca.nlpsol(name, "ipopt", str(library), options)
-                    return solver, CompileInfo(
-                        True, True, False, key, library, time.perf_counter() - start
-                    )
-                except RuntimeError:
-                    pass
-            rebuilt = True  # corrupt or unloadable: remove and build again
-            for path in (library, meta):
-                path.unlink(missing_ok=True)
+    def build(library: Path, meta: Path) -> str:
+        nonlocal uncompiled
         if cc is None:
-            return plain("no C compiler found (set CC or install gcc)")
+            return "no C compiler found (set CC or install gcc)"
         uncompiled = ca.nlpsol(name, "ipopt", nlp, options)
         size = _hessian_instructions(uncompiled)
         if size > max_instructions:
-            return uncompiled, CompileInfo(
-                False,
-                False,
-                rebuilt,
-                key,
-                None,
-                time.perf_counter() - start,
-                f"too large to compile ({size} Hessian instructions > {max_instructions})",
-            )
-        try:
-            print(
-                f"nbo_casadi: compiling an NLP to C once ({size} Hessian instructions; cached"
-                f" in {directory}; NBO_COMPILE=0 skips it) ...",
-                file=sys.stderr,
-                flush=True,
-            )
-            _compile(uncompiled, name, library, meta, key, cc, flags)
-            solver = ca.nlpsol(name, "ipopt", str(library), options)
-        except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
-            for path in (library, meta):
-                path.unlink(missing_ok=True)
-            return plain(f"compilation failed: {exc}")
-    return solver, CompileInfo(True, False, rebuilt, key, library, time.perf_counter() - start)
+            return f"too large to compile ({size} Hessian instructions > {max_instructions})"
+        print(
+            f"nbo_casadi: compiling an NLP to C once ({size} Hessian instructions; cached"
+            f" in {directory}; NBO_COMPILE=0 skips it) ...",
+            file=sys.stderr,
+            flush=True,
+        )
+        _compile(uncompiled, name, library, meta, key, cc, flags)
+        return ""
+
+    solver, hit, rebuilt, library, reason = _through_cache(
+        directory, name, key, lambda path: ca.nlpsol(name, "ipopt", str(path), options), build
+    )
+    if solver is None:
+        solver = uncompiled if uncompiled is not None else ca.nlpsol(name, "ipopt", nlp, options)
+        return solver, CompileInfo(
+            False, False, rebuilt, key, None, time.perf_counter() - start, reason
+        )
+    return solver, CompileInfo(True, hit, rebuilt, key, library, time.perf_counter() - start)
 
 
 class LazySolver:
