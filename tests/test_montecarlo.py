@@ -309,6 +309,30 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
     assert set(part["figures"]) == {"tradeoff_two_uav", "tradeoff_three_uav"}
     assert part["claims"] == [] and [t["target"][:5] for t in part["targets"]] == ["Fig 9"]
     assert tool.main([*argv, "--only", "paper,nonsense"]) == 2
+    assert tool.main([*argv, "--only", "tradeoff", "--tradeoff-runs", "1"]) == 2
+
+
+def test_reproduce_paper_run_counts_scale_the_papers_and_take_ours_outright():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "reproduce_paper", ROOT / "tools" / "reproduce_paper.py"
+    )
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    n = tool.run_counts(0.5, 7, None)
+    assert (n["runs_beta"], n["runs_greedy"], n["runs_tradeoff"], n["runs_sens"]) == (
+        25,
+        100,
+        7,
+        10,
+    )
+    plan = tool.plan_cells(("paper", "tradeoff"), n, 40)
+    two = plan["two_uav"]
+    assert two[tool._key(tool.nbo(0))].runs == 7  # a trade-off-only point
+    assert two[tool._key(tool.nbo(50))].runs == 25  # shared with the paper study: the larger
+    assert two[tool._key(tool.nbo(1))].runs == 100  # Fig 8's 200 x 0.5
+    assert two[tool._key(tool.nbo(0))].full_runs == tool.PAPER["runs_tradeoff"]
 
 
 def test_failed_runs_are_kept_and_rerun_only_with_retry_failed(tmp_path, monkeypatch):

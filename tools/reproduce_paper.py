@@ -102,6 +102,16 @@ def parse_args(argv):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/paper", help="output folder (default: out/paper)")
     ap.add_argument("--runs-scale", type=float, default=1.0, help="fraction of the paper's runs")
+    ap.add_argument(
+        "--tradeoff-runs",
+        type=int,
+        help=f"runs per trade-off point (default: {PAPER['runs_tradeoff']} x runs-scale)",
+    )
+    ap.add_argument(
+        "--sens-runs",
+        type=int,
+        help=f"runs per sensitivity cell (default: {PAPER['runs_sens']} x runs-scale)",
+    )
     ap.add_argument("--steps", type=int, help="run length (default: each scenario's)")
     ap.add_argument("--horizon", type=int, help=f"H (default: the paper's {PAPER['H']})")
     ap.add_argument("--search", choices=SEARCHES, help="comm search (default: the scenario's)")
@@ -230,12 +240,23 @@ def sensitivity_variants(base_steps: int) -> list[dict]:
     ]
 
 
-def plan_cells(selected, scale, base_steps) -> dict[str, dict[tuple, Planned]]:
+def run_counts(scale: float, tradeoff_runs: int | None, sens_runs: int | None) -> dict[str, int]:
+    """Runs per kind of cell: the paper's counts times ``scale``; the trade-off and
+    sensitivity counts (ours, not the paper's) may be given outright."""
+    n = {k: scaled(v, scale) for k, v in PAPER.items() if k.startswith("runs_")}
+    if tradeoff_runs is not None:
+        n["runs_tradeoff"] = tradeoff_runs
+    if sens_runs is not None:
+        n["runs_sens"] = sens_runs
+    return n
+
+
+def plan_cells(selected, n: dict[str, int], base_steps) -> dict[str, dict[tuple, Planned]]:
     plan: dict[str, dict[tuple, Planned]] = {}
 
     def add(scene, over, runs_key, steps_factor=1):
         cells = plan.setdefault(scene, {})
-        runs, full = scaled(PAPER[runs_key], scale), PAPER[runs_key]
+        runs, full = n[runs_key], PAPER[runs_key]
         cell = cells.get(_key(over))
         if cell is None:
             cells[_key(over)] = Planned(dict(over), runs, full, steps_factor)
@@ -443,6 +464,10 @@ def main(argv=None) -> int:
     if not args.runs_scale > 0 or not math.isfinite(args.runs_scale):
         print("reproduce_paper: error: --runs-scale must be > 0", file=sys.stderr)
         return 2
+    for flag, value in (("--tradeoff-runs", args.tradeoff_runs), ("--sens-runs", args.sens_runs)):
+        if value is not None and value < 2:
+            print(f"reproduce_paper: error: {flag} must be >= 2, got {value}", file=sys.stderr)
+            return 2
     selected = STUDIES if args.only is None else tuple(s.strip() for s in args.only.split(","))
     unknown = [s for s in selected if s not in STUDIES]
     if unknown or not selected:
@@ -470,10 +495,10 @@ def main(argv=None) -> int:
             print(f"reproduce_paper: error: --set expects KEY=VALUE, got {item!r}", file=sys.stderr)
             return 2
         common[key.strip()] = yaml.safe_load(text)
-    n = {k: scaled(v, args.runs_scale) for k, v in PAPER.items() if k.startswith("runs_")}
+    n = run_counts(args.runs_scale, args.tradeoff_runs, args.sens_runs)
     try:
         base_steps = args.steps or load_scenario(SCENARIOS / "two_uav.yaml").steps
-        plan = plan_cells(selected, args.runs_scale, base_steps)
+        plan = plan_cells(selected, n, base_steps)
         studies, names = {}, {}
         for scene, cells in plan.items():
             planned = list(cells.values())
@@ -1056,6 +1081,16 @@ def _markdown(summary) -> str:
             "paper's size.",
             "",
         ]
+    fewer = [
+        f"{cfg['runs'][kind]} per {what} (default {PAPER['runs_' + kind]})"
+        for kind, study, what in (
+            ("tradeoff", "tradeoff", "trade-off point"),
+            ("sens", "sensitivity", "sensitivity cell"),
+        )
+        if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
+    ]
+    if fewer:
+        lines += ["Fewer runs than this tool's defaults: " + "; ".join(fewer) + ".", ""]
     mixed = {k: v for k, v in summary["code_versions"].items() if len(v) > 1}
     if mixed:
         lines += [
