@@ -958,6 +958,7 @@ SENS_VERDICTS = {
     "nbo1_le_greedy": "nbo (beta 1) error <= greedy's",
     "nbo100_le_greedy": "nbo (beta 100) error <= greedy's",
     "nbo1_le_0.4_greedy": "nbo (beta 1) error <= 0.4 x greedy's",
+    "dist100_le_2x": "beta 100: target-to-nearest-UAV distance <= 2 x beta 1's",
 }
 
 
@@ -978,6 +979,7 @@ def sensitivity_table(cell, runs, base_steps) -> dict:
             "nbo1_le_greedy": e1 <= eg,
             "nbo100_le_greedy": e100 <= eg,
             "nbo1_le_0.4_greedy": e1 <= 0.4 * eg,
+            "dist100_le_2x": mean(r100, DIST) <= 2 * mean(r1, DIST),
         }
         rows.append(
             {
@@ -1193,8 +1195,10 @@ def _markdown(summary) -> str:
             + ". 'moved' lists the verdicts that differ from the baseline row.",
             "",
             "| variant | value | err nbo b1 | err nbo b100 | err greedy | comm b1 | comm b100 | "
-            "nbo1/greedy | (1) | (2) | (3) | (4) | moved |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            "dist b1 [m] | dist b100 [m] | nbo1/greedy | "
+            + " | ".join(f"({n + 1})" for n in range(len(sens["verdicts"])))
+            + " | moved |",
+            "|" + " --- |" * (11 + len(sens["verdicts"])),
         ]
         for r in sens["rows"]:
             value = "-" if r["base"] is None else f"{_fmt(r['base'])} -> {_fmt(r['alt'])}"
@@ -1206,6 +1210,7 @@ def _markdown(summary) -> str:
                 f"| {r['variant']} ({r['what']}) | {value} | {_fmt(r['error']['nbo1'])} | "
                 f"{_fmt(r['error']['nbo100'])} | {_fmt(r['error']['greedy'])} | "
                 f"{_fmt(r['comm']['nbo1'], 3)} | {_fmt(r['comm']['nbo100'], 3)} | "
+                f"{_fmt(r['distance']['nbo1'], 1)} | {_fmt(r['distance']['nbo100'], 1)} | "
                 f"{_fmt(r['ratio_nbo1_over_greedy'])} | {vs} | {moved} |"
             )
         lines.append("")
