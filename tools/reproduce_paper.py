@@ -403,17 +403,7 @@ def tradeoff_figure(path: Path, curve: dict, small: Path | None) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     pts = curve["nbo"]
-    ax.errorbar(
-        [p["comm"] for p in pts],
-        [p["error"] for p in pts],
-        xerr=[_nan0(p["comm_sem"]) for p in pts],
-        yerr=[_nan0(p["error_sem"]) for p in pts],
-        fmt="o-",
-        ms=4,
-        capsize=2,
-        lw=1.2,
-        label="nbo (labels: beta)",
-    )
+    _mean_points(ax, pts, fmt="o-", ms=4, lw=1.2, label="nbo (labels: beta)")
     at: dict[tuple, list] = {}  # points that coincide share one label
     for p in pts:
         at.setdefault((round(p["comm"], 9), round(p["error"], 9)), []).append(p["beta"])
@@ -423,16 +413,7 @@ def tradeoff_figure(path: Path, curve: dict, small: Path | None) -> Path:
     for name, marker in (("greedy", "s"), ("fixed", "^"), ("centralized", "D")):
         p = curve["references"].get(name)
         if p is not None and math.isfinite(p["error"]):
-            ax.errorbar(
-                [p["comm"]],
-                [p["error"]],
-                xerr=[_nan0(p["comm_sem"])],
-                yerr=[_nan0(p["error_sem"])],
-                fmt=marker,
-                ms=6,
-                capsize=2,
-                label=name,
-            )
+            _mean_points(ax, [p], fmt=marker, ms=6, label=name)
     ax.set_xlabel("mean communication cost")
     ax.set_ylabel("mean location error [m^2]")
     ax.set_title(f"{curve['scene']}: error vs comm cost ({curve['runs']} runs per point, SEM bars)")
@@ -440,6 +421,18 @@ def tradeoff_figure(path: Path, curve: dict, small: Path | None) -> Path:
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     return save(fig, path, small)
+
+
+def _mean_points(ax, pts, **style):
+    """Mean (comm, error) points with their SEM as error bars."""
+    ax.errorbar(
+        [p["comm"] for p in pts],
+        [p["error"] for p in pts],
+        xerr=[_nan0(p["comm_sem"]) for p in pts],
+        yerr=[_nan0(p["error_sem"]) for p in pts],
+        capsize=2,
+        **style,
+    )
 
 
 def _nan0(x):
