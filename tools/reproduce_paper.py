@@ -17,7 +17,8 @@ Studies (``--only`` takes a comma list of their names; default: all of them):
   three UAVs, fixed vs optimised communication (nbo at beta = 1, and 50), 50 runs;
   centralized beside decentralized nbo (50 runs);
 - ``tradeoff``: nbo's mean location error against its mean comm cost for beta in
-  {0, 0.5, 1, 2, 5, 10, 20, 50, 100, 200} on two_uav and three_uav (20 runs per beta),
+  {0, 0.5, 1, 2, 5, 10, 20, 30, 50, 70, 100, 200} on two_uav and three_uav (20 runs per
+  beta; 30 and 70 refine the stretch where three_uav's comm cost falls below half of fixed's),
   greedy, fixed and centralized as single points: one figure per scene;
 - ``sensitivity``: one alternative value each for what the paper does not give -- process
   noise, comm range, Vmin, start geometry (``scenarios/two_uav_far_start.yaml``), run length
@@ -76,7 +77,7 @@ from nbo_casadi.scenario import SEARCHES, ScenarioError, load_scenario  # noqa: 
 
 SCENARIOS = ROOT / "scenarios"
 BETAS = (1, 50, 100)
-TRADEOFF_BETAS = (0, 0.5, 1, 2, 5, 10, 20, 50, 100, 200)
+TRADEOFF_BETAS = (0, 0.5, 1, 2, 5, 10, 20, 30, 50, 70, 100, 200)
 SENS_BETAS = (1, 100)
 PAPER = {
     "runs_beta": 50,
