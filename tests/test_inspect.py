@@ -18,6 +18,7 @@ from nbo_casadi import nbo as nbo_module
 from nbo_casadi import reference
 from nbo_casadi.cli import inspect_main
 from nbo_casadi.inspection import (
+    STATE_NAMES,
     decode_comm,
     export,
     g_names,
@@ -55,13 +56,25 @@ def tiny_inspect(tiny):
 
 
 # ----- names point at the right entries -----------------------------------------------------
+def test_greedy_nlp_names_its_obstacle_parameters(three_l1):
+    """Greedy's NLP (one UAV, the others as moving obstacles) names every parameter, the
+    obstacles' states last."""
+    sc = replace(three_l1, **{"uav.min_separation": 25.0})
+    st = ProblemStructure(1, sc.n_targets, sc.horizon, sc.history, n_obstacles=2)
+    problem = build_problem(sc, st)
+    pn = p_names(problem)
+    assert len(pn) == problem.n_p and len(set(pn)) == problem.n_p and all(pn)
+    a, b = problem.p_groups["obstacles"]
+    assert pn[a:b] == [f"obstacles[{k}].{c}" for k in range(2) for c in STATE_NAMES]
+
+
 def test_names_are_complete_unique_and_match_the_nlp_expressions(three_l1):
     sc = three_l1
     st = ProblemStructure(sc.n_uavs, sc.n_targets, sc.horizon, sc.history)
     problem = build_problem(sc, st)
     xn, gn, pn = x_names(problem), g_names(problem), p_names(problem)
-    for names, n in ((xn, problem.n_x), (gn, len(problem.lbg)), (pn, problem.p_groups["beta"][1])):
-        assert len(names) == n and len(set(names)) == n and all(names)
+    for labels, size in ((xn, problem.n_x), (gn, len(problem.lbg)), (pn, problem.n_p)):
+        assert len(labels) == size and len(set(labels)) == size and all(labels)
     rng = np.random.default_rng(3)
     x = rng.uniform(-1, 1, problem.n_x) + np.where([n.endswith(".V") for n in xn], 20.0, 0.0)
     p = rng.uniform(0.5, 1.5, len(pn))
@@ -367,8 +380,8 @@ def test_lifted_nlp_is_named_and_exported_with_its_lifted_start(tiny, tmp_path):
     problem = build_problem(lifted, st)
     assert problem.n_lifted > 0
     xn, gn = x_names(problem), g_names(problem)
-    for names, n in ((xn, len(problem.lbx)), (gn, len(problem.lbg))):
-        assert len(names) == n and len(set(names)) == n and all(names)
+    for labels, size in ((xn, len(problem.lbx)), (gn, len(problem.lbg))):
+        assert len(labels) == size and len(set(labels)) == size and all(labels)
     out = tmp_path / "exp"
     assert inspect_main([str(path), "--step", "1", "--export", str(out), "--agent", "1"]) == 0
     desc = json.loads((out / "nbo_problem.json").read_text())
