@@ -17,6 +17,9 @@ Sections (each can be skipped, see --help):
   so this part runs in ``--workers`` processes (its times are not the 1-core timing);
 - scaling: fast search time per decision on generated scenes, N in {2, 3, 4, 6, 8} UAVs and
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
+- separation: what the minimum UAV separation costs: fast search time per decision on
+  generated scenes (3x2, 3x4, 8x8) with ``uav.min_separation`` at the shipped 25 m and at 0,
+  uncompiled on both sides (the same footing, no compile for the variant);
 - run: wall time of ``nbo-solve scenarios/two_uav.yaml`` end to end, uncompiled and compiled.
 
 Snapshots are the agents' views of real runs (driven by the fast search): own tracks, all
@@ -48,7 +51,7 @@ from nbo_casadi import nbo  # noqa: E402
 from nbo_casadi import simulation as sim  # noqa: E402
 from nbo_casadi.nbo import ProblemStructure, build_problem  # noqa: E402
 from nbo_casadi.policies import view_inputs  # noqa: E402
-from nbo_casadi.scenario import load_scenario, parse_scenario  # noqa: E402
+from nbo_casadi.scenario import load_scenario, parse_scenario, replace  # noqa: E402
 from nbo_casadi.search import exhaustive_search, fast_search  # noqa: E402
 
 SCENARIOS = ROOT / "scenarios"
@@ -56,6 +59,9 @@ ACTION_TOL = 0.01  # own control within 1 % of its bound counts as the same kine
 
 
 # ----- snapshots ---------------------------------------------------------------------------------
+SECTIONS = ("build", "timing", "quality", "scaling", "separation", "run")
+
+
 def scenario(name: str, **overrides):
     base = {"planner.history": 1, "planner.search": "fast"}
     base.update(overrides)
@@ -304,6 +310,22 @@ def bench_scaling(sizes, steps: int) -> list:
     return rows
 
 
+def bench_separation(sizes, steps: int) -> list:
+    set_compile(False)  # the no-separation variants are new structures: compare uncompiled
+    rows = []
+    for n, m in sizes:
+        for sep in (25.0, 0.0):
+            sc = replace(generated(n, m), **{"uav.min_separation": sep})
+            items = snapshots(sc, steps)
+            times = [decide(fast_search, s, v) for s, v in items if v.step >= 1]
+            rows.append({"n_uavs": n, "n_targets": m, "min_separation": sep, **stats(times)})
+            print(
+                f"  separation {sep:g} m, N={n} M={m}: {rows[-1]['median_ms']:.0f} ms", flush=True
+            )
+    set_compile(True)
+    return rows
+
+
 def bench_run(compiled_too: bool) -> dict:
     out = {}
     for label, flag in [("uncompiled", "0"), ("compiled", "1")][: 2 if compiled_too else 1]:
@@ -324,6 +346,10 @@ def bench_run(compiled_too: bool) -> dict:
             "avg_location_error": metrics.get("avg_location_error"),
             "avg_comm_cost": metrics.get("avg_comm_cost"),
         }
+        if proc.returncode != 0:  # say why, not just that it failed
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+            out[label]["error"] = tail[0]
+            print(f"  nbo-solve ({label}) exited {proc.returncode}: {tail[0]}", flush=True)
     return out
 
 
@@ -468,6 +494,24 @@ def report(res: dict) -> str:
                 ],
             ),
         ]
+    if "separation" in res:
+        rows = [
+            [
+                r["n_uavs"],
+                r["n_targets"],
+                f"{r['min_separation']:g}",
+                f"{r['median_ms']:.0f}",
+                f"{r['p95_ms']:.0f}",
+                f"{r['cpu_median_ms']:.0f}",
+            ]
+            for r in res["separation"]
+        ]
+        out += [
+            "\nminimum separation on and off, fast search, uncompiled (generated scenes, L = 1)",
+            table(
+                rows, ["N", "M", "separation m", "wall median ms", "wall p95 ms", "CPU median ms"]
+            ),
+        ]
     if "run" in res:
         rows = [
             [
@@ -489,7 +533,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", help="also write the results to this JSON file")
     ap.add_argument("--quick", action="store_true", help="small counts: a smoke run")
-    ap.add_argument("--skip", nargs="*", default=[], help="sections to skip")
+    ap.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to skip")
+    ap.add_argument("--only", nargs="*", choices=SECTIONS, help="run only these sections")
     ap.add_argument("--cold", action="store_true", help="measure a cold compile (minutes)")
     ap.add_argument("--workers", type=int, default=2, help="processes for the quality part")
     ap.add_argument("--quality-steps", type=int, default=34, help="steps per quality run")
@@ -497,6 +542,8 @@ def main(argv=None) -> int:
         "--quality-l1", type=int, default=24, help="snapshots with L = 1 (729 NLPs each)"
     )
     args = ap.parse_args(argv)
+    if args.only is not None:
+        args.skip = [name for name in SECTIONS if name not in args.only]
 
     res = {
         "machine": {
@@ -541,6 +588,9 @@ def main(argv=None) -> int:
         if q:
             sizes = [(2, 2), (4, 4)]
         res["scaling"] = bench_scaling(sizes, 2 if q else 3)
+    if "separation" not in args.skip:
+        sizes = [(2, 2)] if q else [(3, 2), (3, 4), (8, 8)]
+        res["separation"] = bench_separation(sizes, 2 if q else 3)
     if "run" not in args.skip:
         res["run"] = bench_run(compiled_too=True)
     res["machine"]["load_end"] = [round(x, 2) for x in os.getloadavg()]
