@@ -281,6 +281,12 @@ def generated(n_uavs: int, n_targets: int):
     )
 
 
+def fast_decisions(sc, steps: int) -> list:
+    """The fast search's decisions on the snapshots of a ``steps``-step run of ``sc`` (the
+    first step's, which build or load the NLP, left out)."""
+    return [decide(fast_search, s, v) for s, v in snapshots(sc, steps) if v.step >= 1]
+
+
 def bench_scaling(sizes, steps: int) -> list:
     set_compile(True)  # small structures compile (cached), large ones stay uncompiled
     rows = []
@@ -290,8 +296,7 @@ def bench_scaling(sizes, steps: int) -> list:
         st = ProblemStructure(n, m, sc.horizon, sc.history, own_sensor_only=True)
         _ = build_problem(sc, st).solver.stats  # force the (lazy) solver: build or load
         build_s = time.perf_counter() - t
-        items = snapshots(sc, steps)
-        times = [decide(fast_search, s, v) for s, v in items if v.step >= 1]
+        times = fast_decisions(sc, steps)
         solver = build_problem(sc, st).solver
         info = getattr(solver, "info", None)
         rows.append(
@@ -316,8 +321,7 @@ def bench_separation(sizes, steps: int) -> list:
     for n, m in sizes:
         for sep in (25.0, 0.0):
             sc = replace(generated(n, m), **{"uav.min_separation": sep})
-            items = snapshots(sc, steps)
-            times = [decide(fast_search, s, v) for s, v in items if v.step >= 1]
+            times = fast_decisions(sc, steps)
             rows.append({"n_uavs": n, "n_targets": m, "min_separation": sep, **stats(times)})
             print(
                 f"  separation {sep:g} m, N={n} M={m}: {rows[-1]['median_ms']:.0f} ms", flush=True
@@ -533,8 +537,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", help="also write the results to this JSON file")
     ap.add_argument("--quick", action="store_true", help="small counts: a smoke run")
-    ap.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to skip")
-    ap.add_argument("--only", nargs="*", choices=SECTIONS, help="run only these sections")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to skip")
+    which.add_argument("--only", nargs="*", choices=SECTIONS, help="run only these sections")
     ap.add_argument("--cold", action="store_true", help="measure a cold compile (minutes)")
     ap.add_argument("--workers", type=int, default=2, help="processes for the quality part")
     ap.add_argument("--quality-steps", type=int, default=34, help="steps per quality run")
