@@ -856,18 +856,9 @@ def issue_targets(cell, n) -> list[dict]:
     per_objective("beta 1: nbo mean error <= 0.4 x greedy's", forty_percent)
 
     def distance(ectg):
-        d1 = {r["index"]: r["metrics"][DIST] for r in ok(cell("two_uav", nbo(1, ectg), n50))}
-        d100 = {r["index"]: r["metrics"][DIST] for r in ok(cell("two_uav", nbo(100, ectg), n50))}
-        common = sorted(set(d1) & set(d100))
-        m1 = float(np.mean([d1[i] for i in common])) if common else float("nan")
-        m100 = float(np.mean([d100[i] for i in common])) if common else float("nan")
-        frac = float(np.mean([d100[i] <= 2 * d1[i] for i in common])) if common else float("nan")
-        return m100 <= 2 * m1 and frac >= 0.9, {
-            "mean_target_uav_distance": {1: m1, 100: m100},
-            "ratio_100_over_1": ratio(m100, m1),
-            "paired_fraction_within_2x": frac,
-            "paired_runs": len(common),
-        }
+        return distance_within_2x(
+            cell("two_uav", nbo(1, ectg), n50), cell("two_uav", nbo(100, ectg), n50)
+        )
 
     per_objective(
         "beta 100: mean target-to-nearest-UAV distance <= 2 x beta 1's, on average and on "
@@ -946,13 +937,31 @@ def fig9_tradeoff_target(curve: dict) -> dict:
     }
 
 
+def distance_within_2x(r1, r100) -> tuple[bool, dict]:
+    """The distance target on paired runs: beta 100's mean target-to-nearest-UAV distance at
+    most 2 x beta 1's, on average and on >= 90 % of the seeds both cells ran."""
+    d1 = {r["index"]: r["metrics"][DIST] for r in ok(r1)}
+    d100 = {r["index"]: r["metrics"][DIST] for r in ok(r100)}
+    common = sorted(set(d1) & set(d100))
+    m1 = float(np.mean([d1[i] for i in common])) if common else float("nan")
+    m100 = float(np.mean([d100[i] for i in common])) if common else float("nan")
+    frac = float(np.mean([d100[i] <= 2 * d1[i] for i in common])) if common else float("nan")
+    return m100 <= 2 * m1 and frac >= 0.9, {
+        "mean_target_uav_distance": {1: m1, 100: m100},
+        "ratio_100_over_1": ratio(m100, m1),
+        "paired_fraction_within_2x": frac,
+        "paired_runs": len(common),
+    }
+
+
 # ----- sensitivity ----------------------------------------------------------------------------
 SENS_VERDICTS = {
     "beta_up": "beta 1 -> 100: error up and comm down",
     "nbo1_le_greedy": "nbo (beta 1) error <= greedy's",
     "nbo100_le_greedy": "nbo (beta 100) error <= greedy's",
     "nbo1_le_0.4_greedy": "nbo (beta 1) error <= 0.4 x greedy's",
-    "dist100_le_2x": "beta 100: target-to-nearest-UAV distance <= 2 x beta 1's",
+    "dist100_le_2x": "beta 100: target-to-nearest-UAV distance <= 2 x beta 1's, on average "
+    "and on >= 90 % of the paired seeds",
 }
 
 
@@ -973,7 +982,7 @@ def sensitivity_table(cell, runs, base_steps) -> dict:
             "nbo1_le_greedy": e1 <= eg,
             "nbo100_le_greedy": e100 <= eg,
             "nbo1_le_0.4_greedy": e1 <= 0.4 * eg,
-            "dist100_le_2x": mean(r100, DIST) <= 2 * mean(r1, DIST),
+            "dist100_le_2x": distance_within_2x(r1, r100)[0],
         }
         rows.append(
             {
@@ -1188,12 +1197,22 @@ def _markdown(summary) -> str:
             + "; ".join(f"({n + 1}) {v}" for n, v in enumerate(sens["verdicts"].values()))
             + ". 'moved' lists the verdicts that differ from the baseline row.",
             "",
-            "| variant | value | err nbo b1 | err nbo b100 | err greedy | comm b1 | comm b100 | "
-            "dist b1 [m] | dist b100 [m] | nbo1/greedy | "
-            + " | ".join(f"({n + 1})" for n in range(len(sens["verdicts"])))
-            + " | moved |",
-            "|" + " --- |" * (11 + len(sens["verdicts"])),
         ]
+        columns = [
+            "variant",
+            "value",
+            "err nbo b1",
+            "err nbo b100",
+            "err greedy",
+            "comm b1",
+            "comm b100",
+            "dist b1 [m]",
+            "dist b100 [m]",
+            "nbo1/greedy",
+            *(f"({n + 1})" for n in range(len(sens["verdicts"]))),
+            "moved",
+        ]
+        lines += ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
         for r in sens["rows"]:
             value = "-" if r["base"] is None else f"{_fmt(r['base'])} -> {_fmt(r['alt'])}"
             vs = " | ".join(_fmt(v) for v in r["verdicts"].values())
