@@ -12,11 +12,9 @@ solving. With ``--solve`` the solves run and the planner's decision is reported.
 Element names: ``controls[j][k].f`` is UAV j's acceleration at plan step k; ``states[j][n].V``
 UAV j's speed at node n = 1..H; ``dynamics[j][k].p`` the defect of UAV j's step k;
 ``link_length[k](a,b)`` the constraint d_ab^2 / d_c^2 - 1 <= 0 at plan step k for a used link;
-``separation[k](a,b).start`` / ``.end`` the rows r . n / s - 1 + sigma >= 0 that keep the
-pair's motion from node k to k + 1 at least s apart, ``separation_clear[k](a,b)`` the same for
-UAV a against b's straight-line motion, ``separation_side[2](a,b)`` UAV a's side of its
-bisector with b at node 2 (``nbo._separation``); their normals and slacks are
-``separation_normal:<segment>`` and ``separation_slack:<segment>`` (``o<n>``: an obstacle).
+``separation_commit[1](a,b)``, ``separation_plan[k](a,b)`` and ``separation_obstacle[k](a,o<n>)``
+the backup-disk rows of :mod:`nbo_casadi.separation` at node k, each with its slack
+``separation_slack:<row>``.
 Bounds of +-inf are written as null in JSON.
 """
 
@@ -33,18 +31,12 @@ import numpy as np
 
 from .compile import LazySolver
 from .kinematics import CONTROL_SIZE, STATE_SIZE
-from .nbo import (
-    SEPARATION_PENALTY,
-    SLACK_SCALE,
-    NBOProblem,
-    SolveResult,
-    separation_segments,
-    side_pairs,
-)
+from .nbo import NBOProblem, SolveResult
 from .network import comm_graph, pair_index, shortest_path
 from .policies import Decision, make_planner
 from .results import to_jsonable
 from .scenario import Scenario
+from .separation import SEPARATION_PENALTY, SLACK_SCALE, separation_rows
 from .simulation import advance, sense_and_track, start, views
 
 CONTROL_NAMES = ("f", "phi")
@@ -121,8 +113,8 @@ def x_names(problem: NBOProblem) -> list[str]:
             labels = [f"{group}[{k}].{c}" for k in range(H) for c in CONTROL_NAMES]
         elif kind == "states" and size == STATE_SIZE * H:
             labels = [f"{group}[{k + 1}].{c}" for k in range(H) for c in STATE_NAMES]
-        elif kind in ("separation_normal", "separation_slack"):
-            labels = [f"{group}:{name}" for name in separation_labels(problem)[1][:size]]
+        elif kind == "separation_slack":
+            labels = [f"{group}:{name}" for name in separation_labels(problem)]
         else:
             labels = [f"{group}[{i}]" for i in range(size)]
         names[a:b] = labels
@@ -142,28 +134,18 @@ def g_names(problem: NBOProblem) -> list[str]:
             ]
         elif group == "link_length" and size == (H - 1) * len(pairs):
             labels = [f"link_length[{k}]{pair}" for k in range(1, H) for pair in pairs]
-        elif group == "separation" and size == len(separation_labels(problem)[0]):
-            labels = separation_labels(problem)[0]
+        elif group == "separation" and size == len(separation_labels(problem)):
+            labels = separation_labels(problem)
         else:
             labels = [f"{group}[{i}]" for i in range(size)]
         names[a:b] = [n.replace(" ", "") for n in labels]
     return names
 
 
-def separation_labels(problem: NBOProblem) -> tuple[list[str], list[str]]:
-    """(row names, slack names) of the separation block (``nbo._separation``): each segment
-    ``separation[k](a,b)`` (pair (a, b) from node k to k + 1) or ``separation_clear[k](a,b)``
-    (UAV a against b's straight line) has rows ``.start`` and ``.end`` and one normal and
-    one slack; each ``separation_side[2](a,b)`` (UAV a's side of its bisector with b) one
-    row and one slack. The normals are named like the slacks."""
-    s = problem.structure
-    segments = [
-        f"{'separation' if kind == 'joint' else 'separation_clear'}[{k}]({a},{b})"
-        for kind, k, (a, b) in separation_segments(s)
-    ]
-    side = [f"separation_side[2]({a},{b})" for a, b in side_pairs(s)]
-    rows = [f"{name}.{end}" for name in segments for end in ("start", "end")] + side
-    return rows, segments + side
+def separation_labels(problem: NBOProblem) -> list[str]:
+    """The separation rows' names (:func:`nbo_casadi.separation.separation_rows`); each
+    row's slack is named after it."""
+    return [row.label for row in separation_rows(problem.structure)]
 
 
 def p_names(problem: NBOProblem) -> list[str]:
@@ -184,7 +166,9 @@ def p_names(problem: NBOProblem) -> list[str]:
         "link_use": [f"link_use[{k}]{pair}".replace(" ", "") for k in range(H) for pair in pairs],
         "no_path": [f"no_path[{k}]" for k in range(H)],
         "beta": ["beta"],
+        "sides": [f"sides[{j}]" for j in range(N)],
         "obstacles": [f"obstacles[{n}].{c}" for n in range(s.n_obstacles) for c in STATE_NAMES],
+        "obstacle_sides": [f"obstacle_sides[{n}]" for n in range(s.n_obstacles)],
     }
     names = [""] * problem.n_p
     for group, (a, b) in problem.p_groups.items():
@@ -274,10 +258,9 @@ def formulation(problem: NBOProblem) -> str:
     if problem.n_slack:
         text += (
             f"; separation (s = {problem.scenario.min_separation:g} m): {problem.n_slack} "
-            "slacks >= 0 (group 'separation_slack', one per segment and side row of group "
+            "slacks >= 0 (group 'separation_slack', one per backup-disk row of group "
             f"'separation': margin + {SLACK_SCALE:g} slack >= 0, {SEPARATION_PENALTY:g} in f "
-            "per unit of margin short) and a separating direction per segment (group "
-            "'separation_normal')"
+            "per unit of margin short)"
         )
     return text
 

@@ -35,18 +35,12 @@ Hessian is a sum of small blocks (N = M = 8: 0.17 M). Plans keep the (controls, 
 vector x; the solver starts z where x puts it (:meth:`NBOProblem.nlp_x0`). ``auto`` lifts
 from N M >= LIFTED_FROM_SENSOR_PAIRS, where the nested Hessian is too large to compile.
 
-Minimum separation s (``uav.min_separation``, 0 = off: nothing of it is in the graph; rows
-in :func:`_separation`): every UAV pair stays at least s apart all along the plan (each
-step's straight flight, not only the nodes); the agent's own UAV also keeps s from where
-each other UAV goes if it flies straight on (the plan does not count on the others making
-room), and at node 2 s / 2 on its own side of the pair's bisector (which keeps the closed
-loop apart whatever the others do). Every row has a slack sigma >= 0 (variables after z):
-    margin + sigma >= 0,    NLP objective + SEPARATION_PENALTY sum sigma,
-an exact penalty: where the separated plan exists and rho exceeds the rows' multipliers the
-slacks are 0 and the optimum is the hard-constrained one; where it does not (UAVs already
-too close: node 1 follows from the current state alone) the solve still returns the plan of
-least weighted shortfall. The greedy plan (one UAV) keeps the same rows against the other
-UAVs' straight-line motion, given as parameters ``obstacles`` (4, K) of their current states.
+Minimum separation s (``uav.min_separation``, 0 = off: nothing of it is in the graph): the
+rows of :mod:`nbo_casadi.separation` keep the planned UAVs' backup disks
+(:mod:`nbo_casadi.backup`) s apart, each with a slack after z and an exact penalty in the
+NLP's objective. Their parameters: ``sides`` (N,) every planned UAV's committed side, and for
+a greedy plan (one UAV) ``obstacles`` (4, K) and ``obstacle_sides`` (K,): the other UAVs'
+current states and committed sides.
 """
 
 from __future__ import annotations
@@ -59,36 +53,23 @@ from itertools import product
 import casadi as ca
 import numpy as np
 
-from .backend import column, ops
 from .compile import LazySolver, compile_enabled
 from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
-from .scenario import SCHEMA, Scenario
+from .scenario import LIFTED_FROM_SENSOR_PAIRS, SCHEMA, Scenario
 from .sensor import measurement_covariance
+from .separation import (
+    SEPARATION_OUTPUTS,
+    SEPARATION_PENALTY,
+    SLACK_SCALE,
+    closest_point,
+    separation_block,
+)
 from .targets import cv_model
 from .tracker import covariance_update
 
-LIFTED_FROM_SENSOR_PAIRS = 12  # auto formulation: N M from which the NLP is lifted
 LINK_EPS = 1.0  # m: below this distance the NLP's link length is a smooth quadratic
-# rho: cost of a unit of normalised separation shortfall sigma (max(0, s - d) / c at the least,
-# 1 = a collision). On two_uav at beta 50 and 100 with the Eq. 6 objective, where the
-# separation binds most, a kept row's multiplier was below 36 in 90 % of 1165 solves; the
-# largest (up to 0.93 rho) were rows on the edge of infeasibility
-SEPARATION_PENALTY = 1.0e4
-# the NLP's slack variable is sigma / SLACK_SCALE: IPOPT then sees a penalty gradient of
-# rho * 1e-3 = 10 (with sigma itself, 1e4, it scaled the whole objective down 100x and took
-# twice the iterations even where no separation row is near)
-SLACK_SCALE = 1.0e-3
-# what :meth:`NBOProblem.separation_values` reports, per segment row, then per side row
-SEPARATION_OUTPUTS = (
-    "segment_distance",
-    "segment_weight",
-    "side_distance",
-    "side_weight",
-    "least_slack",
-    "normal_start",
-)
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 # IPOPT stops with this when its step is below machine precision relative to x: converged as
 # far as it can tell. Accepted only at a feasible point (constraints within FEASIBLE_TOL).
@@ -115,8 +96,8 @@ class ProblemStructure:
     # sense = e_0; its exact Hessian is 40 % smaller for N = 2 and ~4x for N = 8). Used by the
     # fast search through :class:`nbo_casadi.search.AgentFrame`; ``sense[0]`` still gates it.
     own_sensor_only: bool = False
-    # other UAVs the plan keeps s away from without planning them (greedy: K = N - 1), each
-    # predicted at its current speed and heading; only with a min_separation > 0
+    # other UAVs the plan keeps s away from without planning them (greedy: K = N - 1): their
+    # committed backup disks; only with a min_separation > 0
     n_obstacles: int = 0
 
     @property
@@ -136,6 +117,10 @@ class PlanInputs:
     sense: np.ndarray  # (N,) 0/1: whose measurements are booked
     beta: float
     obstacle_states: np.ndarray | None = None  # (K, 4) structure.n_obstacles other UAVs
+    # committed backup sides (+1 left, -1 right; nbo_casadi.backup) of the planned UAVs (N,)
+    # and of the obstacles (K,); None: all left
+    backup_sides: np.ndarray | None = None
+    obstacle_sides: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -215,7 +200,7 @@ class NBOProblem:
     @property
     def n_x(self) -> int:
         """Length of a plan's decision vector x: controls and states of every UAV (the NLP's
-        lifted variables and separation normals and slacks come after it)."""
+        lifted variables and separation slacks come after it)."""
         plan = ("controls[", "states[")
         return max(b for name, (_, b) in self.x_groups.items() if name.startswith(plan))
 
@@ -279,9 +264,15 @@ class NBOProblem:
             "link_use": comm.link_use.T,
             "no_path": comm.no_path,
             "beta": np.array([inputs.beta]),
+            "sides": np.ones(s.n_uavs)
+            if inputs.backup_sides is None
+            else np.asarray(inputs.backup_sides, float),
             "obstacles": np.asarray(
                 inputs.obstacle_states if s.n_obstacles else np.zeros((0, 4)), float
             ).T,
+            "obstacle_sides": np.ones(s.n_obstacles)
+            if inputs.obstacle_sides is None
+            else np.asarray(inputs.obstacle_sides, float),
         }
         p = np.zeros(self.n_p)
         for name, (a, b) in self.p_groups.items():
@@ -322,28 +313,25 @@ class NBOProblem:
 
     def nlp_x0(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The NLP's start for plan x0: x0 itself, or with the lifted variables where x0 puts
-        them and the separation normals and least slacks that x0's positions give (so the
-        start is exactly as feasible as x0)."""
+        them and the least separation slacks that x0 needs (so the start is exactly as
+        feasible as x0)."""
         x0 = np.asarray(x0, float)
         if not self.n_lifted and not self.n_slack:
             return x0
         z = np.asarray(self.lifted_value(x0, p)).ravel() if self.n_lifted else np.zeros(0)
-        if not self.n_slack:
-            return np.concatenate([x0, z])
-        normals = self.separation_values(x0, p)["normal_start"]
-        return np.concatenate([x0, z, normals, self.separation_slack(x0, p) / SLACK_SCALE])
+        return np.concatenate([x0, z, self.separation_slack(x0, p) / SLACK_SCALE])
 
     # ----- minimum separation ------------------------------------------------------------
     def separation_values(self, x: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
-        """SEPARATION_OUTPUTS at plan x (:func:`_separation`): each segment row's least
-        distance [m] and weight w, each side row's distance from its bisector [m] and
-        weight, every row's least slack sigma (0: kept), the segments' best normals."""
+        """SEPARATION_OUTPUTS at plan x, one entry per row of
+        :func:`~nbo_casadi.separation.separation_rows`: the disks' margin [m], the row's
+        weight w, its least slack sigma (0: kept)."""
         out = self.separation_fn(x, p)
         return {k: np.asarray(v).ravel() for k, v in zip(SEPARATION_OUTPUTS, out, strict=True)}
 
     def separation_slack(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The least slack sigma of every separation row at plan x (all 0 when it keeps
-        them): w max(0, s - d_min) / c of a segment, that of a side row likewise."""
+        them)."""
         if not self.n_slack:
             return np.zeros(0)
         return self.separation_values(x, p)["least_slack"]
@@ -353,24 +341,29 @@ class NBOProblem:
         return SEPARATION_PENALTY * float(np.sum(self.separation_slack(x, p)))
 
     def min_distance(self, x: np.ndarray, p: np.ndarray) -> float | None:
-        """The least planned distance of any two UAVs from now to the end of the plan
-        (between the nodes too) [m]; None if off."""
-        if not self.n_slack:
+        """The least planned distance [m] between a booked UAV (``sense``) and any other
+        planned UAV, from now to the end of the plan (between the nodes too: straight
+        flight); None if the separation is off or the plan has one UAV."""
+        N = self.structure.n_uavs
+        if not self.n_slack or N < 2:
             return None
-        joint = self.structure.horizon * len(separation_pairs(self.structure))
-        return float(np.min(self.separation_values(x, p)["segment_distance"][:joint]))
+        a, b = self.p_groups["sense"]
+        sense = np.asarray(p[a:b]) > 0
+        pos = self.positions(x, p)  # (H+1, N, 2)
+        pairs = [(i, j) for i in range(N) for j in range(i + 1, N) if sense[i] or sense[j]]
+        if not pairs:
+            return None
+        i, j = np.array(pairs).T
+        r = pos[:, i] - pos[:, j]  # (H+1, pairs, 2)
+        return float(np.min(np.linalg.norm(closest_point(r[:-1], r[1:]), axis=-1)))
 
     def separation_shortfall(self, x: np.ndarray, p: np.ndarray) -> float | None:
-        """By how much plan x misses its separation rows [m]: s - d_min of a segment row,
-        s / 2 - (distance from the bisector) of a side row, the largest; None if off."""
+        """By how much plan x misses its separation rows [m]: the largest -margin of a
+        weighted row (0 when all are kept); None if off."""
         if not self.n_slack:
             return None
-        v, s = self.separation_values(x, p), self.scenario.min_separation
-        gaps = [
-            v["segment_weight"] * (s - v["segment_distance"]),
-            v["side_weight"] * (s / 2 - v["side_distance"]),
-        ]
-        return float(max(0.0, *(np.max(g) for g in gaps if g.size)))
+        v = self.separation_values(x, p)
+        return float(max(0.0, np.max(-v["margin"] * (v["weight"] > 0), initial=0.0)))
 
     def terms(self, x: np.ndarray, p: np.ndarray) -> CostTerms:
         """The cost terms at decision x and parameters p."""
@@ -450,8 +443,11 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "no_path": ca.SX.sym("no_path", H),
         "beta": ca.SX.sym("beta"),
     }
-    if sc.min_separation > 0 and st.n_obstacles:
-        P["obstacles"] = ca.SX.sym("obstacles", STATE_SIZE, st.n_obstacles)
+    if sc.min_separation > 0:
+        P["sides"] = ca.SX.sym("sides", N)
+        if st.n_obstacles:
+            P["obstacles"] = ca.SX.sym("obstacles", STATE_SIZE, st.n_obstacles)
+            P["obstacle_sides"] = ca.SX.sym("obstacle_sides", st.n_obstacles)
 
     def state(j, n):  # UAV j at plan node n >= 0
         return P["s0"][:, j] if n == 0 else X[j][:, n - 1]
@@ -538,7 +534,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 links.append(P["link_use"][n, k] * (d2 / sc.comm_range**2 - 1.0))
         comm[0, k] = P["beta"] * sc.alpha * (length + P["no_path"][k] * sc.no_path_cost)
 
-    sep = _separation(sc, st, pos, P)
+    sep = separation_block(sc, st, state, P)
 
     x = ca.vertcat(*[ca.vec(v) for _, v in x_parts])
     p = ca.vertcat(*[ca.vec(v) for v in P.values()])
@@ -564,7 +560,6 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     x_groups = groups(
         x_parts
         + ([("lifted", z)] if lifted else [])
-        + ([("separation_normal", sep.normals)] if sep.normals.numel() else [])
         + ([("separation_slack", sep.slack)] if sep.slack.numel() else [])
     )
     p_groups = groups(P.items())
@@ -575,7 +570,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     if sep.rows.numel():
         g_groups["separation"] = (g.numel() - sep.rows.numel(), g.numel())
 
-    n_all = x.numel() + z.numel() + sep.normals.numel() + sep.slack.numel()
+    n_all = x.numel() + z.numel() + sep.slack.numel()
     lbx, ubx = np.full(n_all, -np.inf), np.full(n_all, np.inf)
     for j in range(N):
         a, b = x_groups[f"controls[{j}]"]
@@ -602,7 +597,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "print_time": False,
         "error_on_fail": False,
     }
-    nlp = {"x": ca.vertcat(x, z, sep.normals, sep.slack), "p": p, "f": f_nlp, "g": g}
+    nlp = {"x": ca.vertcat(x, z, sep.slack), "p": p, "f": f_nlp, "g": g}
     if compile_enabled():  # the default: C code, compiled on first solve, cached on disk
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:
@@ -645,160 +640,6 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         )
         if sep.rows.numel()
         else None,
-    )
-
-
-@dataclass(frozen=True)
-class _SeparationBlock:
-    """The NLP's minimum-separation block (all empty when min_separation = 0)."""
-
-    normals: ca.SX  # phi, one per segment row: the separating direction (cos phi, sin phi)
-    slack: ca.SX  # the NLP's slack variables sigma / SLACK_SCALE >= 0, one per segment / side
-    rows: ca.SX  # every row >= 0
-    penalty: ca.SX  # SEPARATION_PENALTY sum sigma, the NLP objective's added term
-    report: dict[str, ca.SX]  # SEPARATION_OUTPUTS, for :meth:`NBOProblem.separation_values`
-
-
-Pair = tuple[int, int | str]
-
-
-def separation_pairs(structure: ProblemStructure) -> list[Pair]:
-    """The segment rows' pairs of every plan step: UAV pairs (a, b), a < b, then (j, "o<n>")
-    for UAV j and obstacle n."""
-    N, K = structure.n_uavs, structure.n_obstacles
-    return list(pair_index(N)) + [(j, f"o{n}") for j in range(N) for n in range(K)]
-
-
-def own_pairs(structure: ProblemStructure) -> list[tuple[int, int]]:
-    """Ordered UAV pairs (a, b), a != b, of the clear and side rows: a's own rows against b
-    (in the agent frame only a = 0, the agent)."""
-    N = structure.n_uavs
-    owners = [0] if structure.own_sensor_only else range(N)
-    return [(a, b) for a in owners for b in range(N) if b != a]
-
-
-def side_pairs(structure: ProblemStructure) -> list[Pair]:
-    """The side rows' pairs (node 2; none for H = 1): every own pair, then each UAV against
-    each obstacle."""
-    if structure.horizon < 2:
-        return []
-    N, K = structure.n_uavs, structure.n_obstacles
-    return list(own_pairs(structure)) + [(j, f"o{n}") for j in range(N) for n in range(K)]
-
-
-def separation_segments(structure: ProblemStructure) -> list[tuple[str, int, Pair]]:
-    """Every segment row (kind, plan step k, pair): the motion from node k to node k + 1.
-    ``joint``: k = 0..H-1 and :func:`separation_pairs`; ``clear``: k = 1..H-1 and
-    :func:`own_pairs` (at k = 0 the straight line is the planned motion)."""
-    H = structure.horizon
-    joint = [("joint", k, pair) for k in range(H) for pair in separation_pairs(structure)]
-    return joint + [("clear", k, pair) for k in range(1, H) for pair in own_pairs(structure)]
-
-
-def obstacle_position(state, k: int, T: float):
-    """Straight-line prediction of a UAV from its state (p, q, V, theta) at node k:
-    (p, q) + k T V (cos theta, sin theta). Node 1 is exact (explicit Euler)."""
-    m = ops(state)
-    return column(
-        state[0] + k * T * state[2] * m.cos(state[3]),
-        state[1] + k * T * state[2] * m.sin(state[3]),
-    )
-
-
-def closest_point(r0, r1):
-    """The point of the segment r0 -> r1 nearest the origin: r0 + t (r1 - r0) with
-    t = clip(-r0 . (r1 - r0) / |r1 - r0|^2, 0, 1). On CasADi columns (one segment) or numpy
-    arrays (..., 2)."""
-    if isinstance(r0, ca.SX):
-        d = r1 - r0
-        return r0 + ca.fmin(ca.fmax(-ca.dot(r0, d) / ca.fmax(ca.sumsqr(d), 1e-12), 0.0), 1.0) * d
-    r0, r1 = np.asarray(r0, float), np.asarray(r1, float)
-    d = r1 - r0
-    t = np.clip(-np.sum(r0 * d, axis=-1) / np.maximum(np.sum(d * d, axis=-1), 1e-12), 0.0, 1.0)
-    return r0 + t[..., None] * d
-
-
-def _separation(scenario: Scenario, structure: ProblemStructure, pos, P) -> _SeparationBlock:
-    """The minimum-separation block (module docstring). ``pos(j, k)`` is UAV j's planned
-    position at node k, P the parameters: ``s0`` (4, N) the current states, ``sense``,
-    ``obstacles`` (4, K). Within a plan step a UAV flies straight (explicit Euler), so the
-    relative position r(t) of two UAVs moves on the segment from r(k) to r(k + 1). Every row
-    is divided by c = s + max(0, d_0 - 2 H T Vmax) (d_0 the pair's distance now, a
-    parameter): s for a pair that can meet within the plan, larger for one that cannot, so
-    the rows of UAVs kilometres apart stay O(1) (divided by s they stalled IPOPT).
-
-    Segment rows (:func:`separation_segments`), one angle phi and one slack sigma each,
-    n = (cos phi, sin phi):
-        w (r(k) . n - s) / c + sigma >= 0,    w (r(k + 1) . n - s) / c + sigma >= 0.
-    The line of normal n separates the whole segment from the disc |r| < s, so d(t) >= s at
-    every instant of the step, not only at the nodes (node rows alone let two UAVs closing
-    at 50 m/s fly through each other within a 1 s step); the least sigma is
-    w max(0, s - d_min) / c, d_min the segment's least distance
-    (:func:`closest_point`). ``joint``: every pair of the plan, w = 1; an obstacle flies on
-    straight, at :func:`obstacle_position` of its state. ``clear``: the agent's own UAV a
-    against where each other UAV b goes if it flies straight on, w_ab = sense_a (1 - sense_b)
-    (1: a is the planner's, b another agent's; 0 in a centralized plan, which every UAV
-    flies). The plan's motion of b is what suits this agent, not what b's agent will fly:
-    without these rows each agent planned the other to make room, both flew at each other
-    and the next step had no separated plan.
-
-    Side rows (:func:`side_pairs`), node 2: what keeps the closed loop apart. Node 1 follows
-    from the current states alone, node 2 from each UAV's own control now, which the others
-    only predict. With m and e = (p_a(1) - p_b(1)) / |p_a(1) - p_b(1)| the midpoint and
-    direction of the node-1 positions (known to every agent), each UAV keeps s / 2 on its
-    own side of their bisector:
-        w_ab (2 (p_a(2) - m) . e - s) / c + sigma >= 0,
-    so both UAVs' motion from node 1 to node 2 lies at least s apart, whatever b's agent
-    does, as long as it keeps its own row (a buffered Voronoi cell). Node 0 is known and the
-    step from it fixed: a start closer than s is for the caller to report."""
-    s, T = scenario.min_separation, scenario.T
-    if s <= 0:
-        empty = ca.SX(0, 1)
-        report = {name: empty for name in SEPARATION_OUTPUTS}
-        return _SeparationBlock(empty, empty, empty, ca.SX(0), report)
-    sense, obstacles = P["sense"], P.get("obstacles")
-
-    def straight(b, k):  # b's straight-line position at node k, from its current state
-        state = obstacles[:, int(b[1:])] if isinstance(b, str) else P["s0"][:, b]
-        return obstacle_position(state, k, T)
-
-    def weight(a, b):
-        return 1.0 if isinstance(b, str) else sense[a] * (1.0 - sense[b])
-
-    reach = 2.0 * structure.horizon * T * scenario.v_max  # the most two UAVs close in a plan
-
-    def scale(a, b):  # s, or for a pair further apart than reach s + the excess (d_0 - reach)
-        d0 = ca.norm_2(pos(a, 0) - (straight(b, 0) if isinstance(b, str) else pos(b, 0)))
-        return s + ca.fmax(0.0, d0 - reach)
-
-    segments = separation_segments(structure)
-    normals = ca.SX.sym("separation_normal", len(segments))
-    slack = ca.SX.sym("separation_slack", len(segments) + len(side_pairs(structure)))
-    sigma = SLACK_SCALE * slack
-    rows, out = [], {name: [] for name in SEPARATION_OUTPUTS}
-    for n, (kind, k, (a, b)) in enumerate(segments):
-        w = 1.0 if kind == "joint" else weight(a, b)
-        by_line = kind == "clear" or isinstance(b, str)
-        r = [pos(a, j) - (straight(b, j) if by_line else pos(b, j)) for j in (k, k + 1)]
-        normal = ca.vertcat(ca.cos(normals[n]), ca.sin(normals[n]))
-        rows += [w * (ca.dot(rj, normal) - s) / scale(a, b) + sigma[n] for rj in r]
-        closest = closest_point(*r)
-        out["segment_distance"].append(ca.norm_2(closest))
-        out["segment_weight"].append(w)
-        out["least_slack"].append(w * ca.fmax(0.0, s - ca.norm_2(closest)) / scale(a, b))
-        out["normal_start"].append(ca.atan2(closest[1], closest[0]))  # the best normal
-    for n, (a, b) in enumerate(side_pairs(structure)):
-        p_b = straight(b, 1) if isinstance(b, str) else pos(b, 1)
-        e = (pos(a, 1) - p_b) / ca.fmax(ca.norm_2(pos(a, 1) - p_b), 1e-9)
-        side = ca.dot(pos(a, 2) - (pos(a, 1) + p_b) / 2, e)  # from the bisector, on a's side
-        margin = weight(a, b) * (2.0 * side - s) / scale(a, b)
-        rows.append(margin + sigma[len(segments) + n])
-        out["side_distance"].append(side)
-        out["side_weight"].append(weight(a, b))
-        out["least_slack"].append(ca.fmax(0.0, -margin))
-    report = {name: ca.vertcat(*v) if v else ca.SX(0, 1) for name, v in out.items()}
-    return _SeparationBlock(
-        normals, slack, ca.vertcat(*rows), SEPARATION_PENALTY * ca.sum1(sigma), report
     )
 
 

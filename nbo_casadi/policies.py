@@ -8,12 +8,16 @@ the UAV states of everyone, its own memory) and nothing else, and returns a
   controls of all UAVs and the agent's own comm sequence.
 - ``greedy``: no communication; each UAV plans only its own controls (an N = 1 problem over
   its own UAV, blind to the other UAVs' motion except, with a minimum separation, their
-  straight-line prediction, which it keeps clear of).
+  committed backup disks, which it keeps clear of).
 - ``fixed``: every step each UAV sends its current observation to its closest neighbour
   within direct range; only the joint kinematics are optimised, with beta = 0 and the benefit
   of that fixed scheme booked in the trace.
 - ``centralized``: one planner per step fuses every measurement (``fuse_all``), books every
   UAV's sensing, no communication, and optimises all UAVs jointly.
+
+With a minimum separation every policy's control passes the backup-circle protocol
+(:mod:`nbo_casadi.backup`): :func:`decide` proposes it with its side, or the backup when the
+plan cannot be certified or no solve succeeded.
 
 Every policy uses the same NLP builder (:func:`~nbo_casadi.nbo.build_problem`) and the same
 solve loop (:func:`~nbo_casadi.search.solve_sequences`); they differ only in the structure,
@@ -28,6 +32,7 @@ from dataclasses import replace as dc_replace
 
 import numpy as np
 
+from .backup import propose
 from .kinematics import level_flight
 from .nbo import CommParams, CommSequence, NBOProblem, PlanInputs, ProblemStructure, build_problem
 from .scenario import Scenario
@@ -46,6 +51,9 @@ class AgentView:
     track_covs: np.ndarray  # (M, 4, 4) and covariances
     track_history: np.ndarray  # (L, M, 2) this agent's filtered positions at t-L .. t-1
     previous_plan: np.ndarray | None  # this agent's own last plan (decision vector)
+    # every UAV's committed backup side (+1 left, -1 right; the free safety broadcast of
+    # nbo_casadi.backup), None with no minimum separation
+    backup_sides: np.ndarray | None = None
 
 
 @dataclass
@@ -57,6 +65,10 @@ class Decision:
     plan: Plan
     memory: np.ndarray | None  # the plan to warm-start from next step
     fallback: str | None = None  # why the solver's plan was not used, if it was not
+    # with a minimum separation: the committed side after the step, and why the control is
+    # the backup circle's instead of the plan's (None: the plan's)
+    side: int | None = None
+    backup: str | None = None
 
 
 @dataclass(frozen=True)
@@ -81,6 +93,7 @@ def view_inputs(view: AgentView, beta: float, sense: np.ndarray | None = None) -
         view.track_history,
         sense,
         beta,
+        backup_sides=view.backup_sides,
     )
 
 
@@ -91,8 +104,11 @@ def decide(
 
     Fallback: the shifted previous plan's first control (level flight if there is none),
     no message; the shifted plan is kept as memory so the next warm start stays sensible.
+    With a minimum separation the control is proposed to the backup-circle protocol
+    (:func:`nbo_casadi.backup.propose`), and the fallback is the backup circle.
     """
     sc = problem.scenario
+    guarded = sc.min_separation > 0 and view.backup_sides is not None
     if result.success:
         control = problem.controls(result.x)[own_uav, 0]
         decision = result.sequence[0]
@@ -103,8 +119,21 @@ def decide(
         control = problem.controls(x_guess)[own_uav, 0] if previous else level_flight()
         message, memory = None, x_guess
         fallback = "shifted previous plan" if previous else "level flight"
+        if guarded:
+            fallback = "backup circle"
     control = np.clip(control, [-sc.f_max, -sc.phi_max], [sc.f_max, sc.phi_max])
-    return Decision(np.asarray(control, float), message, result, memory, fallback)
+    out = Decision(np.asarray(control, float), message, result, memory, fallback)
+    if guarded:
+        proposal = propose(
+            view.agent,
+            out.control,
+            view.uav_states,
+            view.backup_sides,
+            sc,
+            None if result.success else "no solve succeeded",
+        )
+        out.control, out.side, out.backup = proposal.control, proposal.side, proposal.reason
+    return out
 
 
 def nbo_planner(scenario: Scenario) -> Planner:
@@ -139,12 +168,11 @@ def greedy_planner(scenario: Scenario) -> Planner:
 
     The agent's NLP is the N = 1 problem over its own UAV (same builder as ``nbo``): the
     other UAVs are not in it, so their motion cannot change its plan. With a minimum
-    separation s > 0 they enter as obstacles: all along its plan its UAV keeps s from each
-    other UAV j flying on at its current speed and heading, p_j + k T V_j (cos theta_j,
-    sin theta_j) at node k (exact at k = 1), and at node 2 its side of their bisector
-    (``nbo._separation``).
+    separation s > 0 they enter as obstacles: all along its plan its UAV's backup disk keeps
+    s from each other UAV's committed one (:mod:`nbo_casadi.separation`).
     """
     n_obstacles = scenario.n_uavs - 1 if scenario.min_separation > 0 else 0
+    sided = scenario.min_separation > 0
     structure = dc_replace(_structure(scenario, n_uavs=1), n_obstacles=n_obstacles)
     problem = build_problem(scenario, structure)
 
@@ -160,6 +188,8 @@ def greedy_planner(scenario: Scenario) -> Planner:
             np.ones(1),
             scenario.beta,
             view.uav_states[others] if n_obstacles else None,
+            view.backup_sides[own] if sided else None,
+            view.backup_sides[others] if n_obstacles else None,
         )
         x_guess = problem.initial_guess(view.uav_states[own], view.previous_plan)
         result = solve_sequences(problem, inputs, 0, x_guess, [_silent(structure)])

@@ -70,6 +70,7 @@ def _one_of(*names):
 
 
 POLICIES = ("nbo", "greedy", "fixed", "centralized")
+LIFTED_FROM_SENSOR_PAIRS = 12  # solver.formulation auto: N M from which the NLP is lifted
 SEARCHES = ("exhaustive", "fast")
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
 
@@ -343,8 +344,6 @@ def problem_size(
     Returns the formulation used (``auto`` resolved as :mod:`nbo_casadi.nbo` does), the
     number of decision variables (controls and states, plus the lifted covariance entries),
     the covariance updates of the recursion and the estimated build memory in bytes."""
-    from .nbo import LIFTED_FROM_SENSOR_PAIRS
-
     N, M, H = n_uavs, n_targets, horizon
     if formulation == "auto":
         formulation = "lifted" if N * M >= LIFTED_FROM_SENSOR_PAIRS else "nested"
@@ -437,6 +436,20 @@ def parse_scenario(
                 key,
                 f"is {resolved[key]} but {len(items)} {key[2:]} are listed under '{key[2:]}'",
             )
+    turn = (
+        resolved["gravity"]
+        * resolved["time_step"]
+        * math.tan(math.radians(resolved["uav.bank_max_deg"]))
+        / v_min
+    )
+    if resolved["uav.min_separation"] > 0 and turn >= math.pi:
+        _fail(
+            source,
+            "uav.speed_min",
+            f"with uav.min_separation > 0, a full-bank step at Vmin must turn less than 180 deg "
+            f"(g T tan(phi_max) / Vmin = {math.degrees(turn):.0f} deg): the backup circle "
+            "(docs/model.md, 11) needs it; raise Vmin or lower time_step or bank_max_deg",
+        )
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")
     _check_size(

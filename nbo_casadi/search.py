@@ -58,8 +58,8 @@ class Plan:
     terms: CostTerms | None = None  # the chosen plan's cost terms (true D)
     candidates: list[tuple[CommSequence, float]] = field(default_factory=list)
     n_scored: int = 0  # candidates scored on a fixed trajectory (fast search), no NLP
-    # least planned UAV distance at nodes 1..H [m], and by how much the plan misses its
-    # separation rows [m] (:meth:`NBOProblem.separation_shortfall`); None: separation off
+    # least planned distance of a booked UAV to another [m], and by how much the plan misses
+    # its separation rows [m] (:meth:`NBOProblem.separation_shortfall`); None: separation off
     min_distance: float | None = None
     separation_shortfall: float | None = None
 
@@ -107,34 +107,31 @@ def retry_separation(
     problem: NBOProblem, inputs: PlanInputs, agent: int, plan: Plan, x_guess: np.ndarray
 ) -> int:
     """When the chosen plan misses its separation rows, solve its comm sequence again from
-    other starts (level flight; every UAV banked fully right; fully left) and keep the
-    lowest true cost (in place). The soft rows make IPOPT stop in local minima that keep a
-    shortfall, e.g. when the warm start has the UAVs passing on the infeasible side. Returns
-    the number of extra solves (0 when the plan keeps the separation or it is off)."""
+    the plan in which every UAV flies its backup circle (f = 0, phi = sigma_j phi_max), and
+    keep the lower true cost (in place). From a certified start that plan keeps every row,
+    so IPOPT starts from a separated point; the warm start may have had the UAVs passing on
+    the infeasible side of each other. Returns the number of extra solves (0 when the plan
+    keeps the separation or it is off)."""
     if plan.x is None or not (plan.separation_shortfall or 0.0) > SEPARATION_TOL:
         return 0
     st, sc = problem.structure, problem.scenario
     p_none = problem.pack_params(inputs, CommParams.none(st))
     comm = encode_comm(st, agent, plan.sequence, problem.positions(x_guess, p_none), sc.comm_range)
     p = problem.pack_params(inputs, comm)
-    solves = 0
-    for bank in (0.0, -sc.phi_max, sc.phi_max):
-        controls = np.zeros((st.n_uavs, st.horizon, 2))
-        controls[:, :, 1] = bank
-        sol = problem.solve(p, problem.rollout(inputs.uav_states, controls))
-        solves += 1
-        plan.iterations += max(sol.iterations, 0)
-        if not sol.success:
-            plan.n_failed += 1
-            continue
-        cost, terms = true_cost(problem, sol.x, inputs, agent, plan.sequence)
-        if cost < plan.cost:
-            plan.x, plan.cost, plan.status, plan.terms = sol.x, cost, sol.status, terms
-            plan.mark_separation(problem, p_none)
-            if not plan.separation_shortfall > SEPARATION_TOL:
-                break
-    plan.n_candidates += solves
-    return solves
+    sides = np.ones(st.n_uavs) if inputs.backup_sides is None else inputs.backup_sides
+    controls = np.zeros((st.n_uavs, st.horizon, 2))
+    controls[:, :, 1] = np.asarray(sides, float)[:, None] * sc.phi_max
+    sol = problem.solve(p, problem.rollout(inputs.uav_states, controls))
+    plan.iterations += max(sol.iterations, 0)
+    plan.n_candidates += 1
+    if not sol.success:
+        plan.n_failed += 1
+        return 1
+    cost, terms = true_cost(problem, sol.x, inputs, agent, plan.sequence)
+    if cost < plan.cost:
+        plan.x, plan.cost, plan.status, plan.terms = sol.x, cost, sol.status, terms
+        plan.mark_separation(problem, p_none)
+    return 1
 
 
 def solve_sequences(
@@ -226,6 +223,9 @@ class AgentFrame:
             inputs.track_history,
             np.asarray(inputs.sense, float)[self.perm],
             inputs.beta,
+            backup_sides=None
+            if inputs.backup_sides is None
+            else np.asarray(inputs.backup_sides)[self.perm],
         )
 
     @staticmethod

@@ -3,11 +3,16 @@
     1. every UAV measures every target (truth + noise with R at its own position);
     2. every agent updates its own tracks with its measurement and the messages that arrived;
     3. every agent plans from its own view (its tracks and the known UAV states);
-    4. every agent applies only its own control and sends its own chosen message;
-    5. UAVs and targets move to k+1.
+    4. with a minimum separation, every agent keeps or withdraws its proposal by the
+       backup-circle protocol (:mod:`nbo_casadi.backup`);
+    5. every agent applies only its own control and sends its own chosen message;
+    6. UAVs and targets move to k+1.
 
 Agents share nothing but messages: each :class:`Agent` owns its tracker, its observations
-and its planner memory; the only way data crosses agents is :func:`deliver`.
+and its planner memory; the only way tracking data crosses agents is :func:`deliver`. What
+every agent knows of every UAV is in :class:`World`: the states and, with a minimum
+separation, the committed backup sides and this step's proposals (the free safety
+broadcast).
 """
 
 from __future__ import annotations
@@ -19,14 +24,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import backup
 from .kinematics import uav_step_clipped
 from .metrics import location_error, nearest_uav_distance, summarize
-from .nbo import closest_point
 from .network import comm_graph, shortest_path
 from .parallel import plan_views
 from .policies import AgentView, Decision, Planner, make_planner
 from .scenario import Scenario
 from .sensor import measure, measurement_covariance
+from .separation import closest_point
 from .targets import cv_model, target_step
 from .tracker import Observation, Tracker
 
@@ -69,6 +75,8 @@ class World:
     uav_states: np.ndarray  # (N, 4)
     target_states: np.ndarray  # (M, 4)
     uav_positions: deque  # (N, 2) arrays of the last L steps before now
+    # the committed backup sides (N,), +1 left, -1 right; None with no minimum separation
+    backup_sides: np.ndarray | None = None
 
 
 def prior_covariance(scenario: Scenario) -> np.ndarray:
@@ -121,6 +129,7 @@ def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView
         agent.tracker.covariances.copy(),
         track_hist,
         agent.previous_plan,
+        None if world.backup_sides is None else world.backup_sides.copy(),
     )
 
 
@@ -170,6 +179,7 @@ def decision_record(agent: int, d: Decision) -> dict:
         "planned_min_distance": plan.min_distance,
         "separation_shortfall": shortfall,
         "separation_violated": shortfall is not None and shortfall > SEPARATION_TOL,
+        **({} if d.side is None else {"side": d.side, "backup": d.backup}),
     }
 
 
@@ -233,6 +243,8 @@ def start(
     truth = np.array(s.target_states, float)
     prior_mean = np.array([rng.multivariate_normal(chi, P0) for chi in truth])
     world = World(np.array(s.uav_states, float), truth, deque(maxlen=max(s.history, 1)))
+    if s.min_separation > 0 and s.n_uavs > 1:
+        world.backup_sides = backup.initial_sides(world.uav_states, s)
     agents = [
         Agent(
             i,
@@ -270,7 +282,9 @@ def views(state: RunState) -> list[AgentView]:
 
 
 def act(state: RunState, decisions: list[Decision]) -> dict:
-    """Steps 4-5: apply own controls, send own messages, log the step, move the world."""
+    """Steps 4-6: settle the proposals (:func:`settle`), apply own controls, send own
+    messages, log the step, move the world."""
+    settle(state, decisions)
     s, world, agents, k = state.scenario, state.world, state.agents, state.step
     positions = world.uav_states[:, 0:2].copy()
     state.inbox = [[] for _ in agents]
@@ -315,6 +329,10 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     record["separation_violated"] = bool(
         s.min_separation > 0 and along is not None and along < s.min_separation - SEPARATION_TOL
     )
+    if world.backup_sides is not None:
+        record["backup_sides"] = world.backup_sides.tolist()
+        record["uncertified_pairs"] = uncertified_pairs(world.uav_states, world.backup_sides, s)
+        world.backup_sides = np.array([d.side for d in decisions], int)
     state.log.append(record)
     world.uav_positions.append(positions)
     world.uav_states = next_states
@@ -323,6 +341,33 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     )
     state.step += 1
     return record
+
+
+def uncertified_pairs(states: np.ndarray, sides: np.ndarray, scenario: Scenario) -> list:
+    """The UAV pairs [a, b] whose committed backup disks are not s apart (outside the
+    guarantee: a start outside the recoverable set, until its planners part them)."""
+    ok = backup.certified(states, sides, scenario)
+    return [[a, b] for a, b in zip(*np.triu_indices(len(states), 1), strict=True) if not ok[a, b]]
+
+
+def settle(state: RunState, decisions: list[Decision]) -> None:
+    """Step 4: with a minimum separation, each agent keeps its proposal or flies its backup
+    by the protocol's rule (:func:`nbo_casadi.backup.accepted`), computed by each agent from
+    the broadcast proposals alone (in place)."""
+    world, s = state.world, state.scenario
+    if world.backup_sides is None:
+        return
+    proposals = [
+        backup.Proposal(i, d.control, d.side, d.backup is not None, d.backup)
+        for i, d in enumerate(decisions)
+    ]
+    for i, d in enumerate(decisions):
+        kept, why = backup.accepted(
+            i, proposals, world.uav_states, world.backup_sides, s, state.step
+        )
+        if not kept:
+            side = int(world.backup_sides[i])
+            d.control, d.side, d.backup = backup.backup_control(side, s), side, why
 
 
 def plan_all(state: RunState) -> list[Decision]:

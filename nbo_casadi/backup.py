@@ -1,0 +1,230 @@
+"""Backup circles and the commitment protocol that keeps the minimum separation in closed loop
+(docs/model.md, 11).
+
+Backup circle. A UAV at state (p, V, theta) that holds its speed (f = 0) and banks fully to
+side sigma (+1 left, -1 right: phi = sigma phi_max) turns by Delta(V) = g T tan(phi_max) / V
+every step, so under explicit Euler it flies a regular polygon with sides V T, forever. Its
+vertices lie on the circle
+
+    c(s, sigma) = p + rho(V) (cos psi, sin psi),   psi = theta + sigma (pi / 2 - Delta / 2),
+    rho(V)      = V T / (2 sin(Delta / 2)),
+
+and every step of it is a chord, inside the closed disk D(s, sigma) = {|y - c| <= rho}. The
+step from state s is the chord p -> p + V T (cos theta, sin theta) of both sides' disks,
+whatever the control: explicit Euler moves with the current V and theta.
+
+Commitments. Each UAV i holds a committed side sigma_i, broadcast for free to every agent
+(beside the UAV states, which every agent knows), so every agent knows every committed disk
+D_i = D(s_i, sigma_i). A pair (i, j) is *certified* when its disks are s apart:
+
+    margin_ij = |c_i - c_j| - rho_i - rho_j - s >= 0.
+
+Then the pair's step from k to k + 1 keeps at least s at every instant (each flies a chord of
+its own disk), and flying their backups would keep it forever. Every step:
+
+1. Each agent plans and proposes its own control u_i and side sigma_i' (:func:`propose`): the
+   disk at the state u_i leads to must be certified against every certified partner's
+   *current* disk, or the agent proposes its backup (f = 0, phi = sigma_i phi_max), which
+   keeps D_i itself.
+2. The proposals are broadcast; every agent runs the same deterministic rule on them
+   (:func:`accepted`): in the step's priority order (agent k mod N first), a proposal is
+   kept when its new disk is certified against the new disk of every certified partner kept
+   before it; otherwise that agent flies its backup.
+
+Every certified pair then ends the step certified: (backup, backup) keeps both disks; (new,
+backup) was checked in 1; (new, new) in 2. A rejection never undoes a check, because a
+backup keeps the very disk the others were checked against. By induction a pair certified
+once never comes closer than s, at the steps or between them, whatever the planners return
+and whether or not their solves succeed. A pair that starts uncertified (the start is not
+in the recoverable set) is logged each step; its planners minimise its disks' shortfall,
+and once certified it stays so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+
+from .backend import column, ops
+from .kinematics import uav_step_clipped
+
+# m: a committed pair counts as certified down to this margin (the backup's recomputed disk
+# differs from the committed one by rounding only); a proposal needs margin >= 0
+MARGIN_TOL = 1e-6
+SIDES = (1, -1)  # left, right
+MAX_EXHAUSTIVE_SIDES = 10  # UAVs up to which the start's sides are chosen over all 2^N
+
+
+def turn_per_step(V, scenario):
+    """Delta(V) = g T tan(phi_max) / V: the heading change of one full-bank step [rad]."""
+    return scenario.g * scenario.T * math.tan(scenario.phi_max) / V
+
+
+def backup_radius(V, scenario):
+    """rho(V) = V T / (2 sin(Delta / 2)): the radius of the backup polygon's circle [m]."""
+    m = ops(V)
+    return V * scenario.T / (2.0 * m.sin(turn_per_step(V, scenario) / 2.0))
+
+
+def backup_disk(state, side, scenario):
+    """(c, rho) of the backup circle of ``state`` (p, q, V, theta) turning to ``side``
+    (+1 left, -1 right): c = p + rho (cos psi, sin psi), psi = theta + side (pi/2 - Delta/2).
+    Works on numpy arrays and CasADi symbols."""
+    m = ops(state, side)
+    V, theta = state[2], state[3]
+    rho = backup_radius(V, scenario)
+    psi = theta + side * (math.pi / 2.0 - turn_per_step(V, scenario) / 2.0)
+    return column(state[0] + rho * m.cos(psi), state[1] + rho * m.sin(psi)), rho
+
+
+def disk_margin(disk_a, disk_b, s: float) -> float:
+    """|c_a - c_b| - rho_a - rho_b - s [m]: >= 0 when every point of one disk is at least s
+    from every point of the other."""
+    (ca_, ra), (cb, rb) = disk_a, disk_b
+    return float(np.hypot(*(np.asarray(ca_) - np.asarray(cb)))) - ra - rb - s
+
+
+def backup_control(side: int, scenario) -> np.ndarray:
+    """The backup's control: hold the speed, bank fully to ``side``: (0, side phi_max)."""
+    return np.array([0.0, side * scenario.phi_max])
+
+
+def margins(states: np.ndarray, sides, scenario) -> np.ndarray:
+    """(N, N) pairwise margins of the UAVs' backup disks (diagonal +inf)."""
+    disks = [backup_disk(s, side, scenario) for s, side in zip(states, sides, strict=True)]
+    n = len(disks)
+    out = np.full((n, n), np.inf)
+    for a in range(n):
+        for b in range(a + 1, n):
+            out[a, b] = out[b, a] = disk_margin(disks[a], disks[b], scenario.min_separation)
+    return out
+
+
+def certified(states: np.ndarray, sides, scenario) -> np.ndarray:
+    """(N, N) bool: the pairs whose committed disks are s apart (diagonal True)."""
+    return margins(states, sides, scenario) >= -MARGIN_TOL
+
+
+def initial_sides(states: np.ndarray, scenario) -> np.ndarray:
+    """The sides every agent commits to at the start, from the initial states alone (so each
+    agent computes the same): the assignment with the most certified pairs, then the largest
+    least margin; over all 2^N up to MAX_EXHAUSTIVE_SIDES UAVs, else coordinate ascent from
+    all left."""
+    states = np.asarray(states, float)
+    n = len(states)
+
+    def score(sides):
+        m = margins(states, sides, scenario)
+        upper = m[np.triu_indices(n, 1)]
+        return (int(np.sum(upper >= -MARGIN_TOL)), float(np.min(upper, initial=np.inf)))
+
+    if n <= MAX_EXHAUSTIVE_SIDES:
+        best = max(product(SIDES, repeat=n), key=score)
+        return np.array(best, int)
+    sides = np.ones(n, int)
+    improved = True
+    while improved:
+        improved = False
+        for i in range(n):
+            flipped = sides.copy()
+            flipped[i] = -flipped[i]
+            if score(flipped) > score(sides):
+                sides, improved = flipped, True
+    return sides
+
+
+def recoverable(states: np.ndarray, scenario) -> bool:
+    """Whether the start is in the recoverable set: some sides make every pair certified."""
+    states = np.asarray(states, float)
+    return bool(np.all(certified(states, initial_sides(states, scenario), scenario)))
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """What agent ``agent`` proposes for its own UAV this step (broadcast for free)."""
+
+    agent: int
+    control: np.ndarray  # (2,) the control it would fly
+    side: int  # its committed side after the step
+    backup: bool  # True: the proposal is its backup (keeps its committed disk)
+    reason: str | None = None  # why it proposes its backup, if it does
+
+
+def propose(
+    agent: int,
+    control: np.ndarray,
+    states: np.ndarray,
+    sides: np.ndarray,
+    scenario,
+    backup_reason: str | None = None,
+) -> Proposal:
+    """Step 1 of the protocol (module docstring) for ``agent``'s planned ``control``: the
+    side whose disk at the next state has the larger least margin against the certified
+    partners' current disks (the committed side on a tie), if that margin is >= 0; else the
+    backup. ``backup_reason`` set: the planner has no plan, propose the backup."""
+    own_side = int(sides[agent])
+    if backup_reason is not None:
+        return Proposal(agent, backup_control(own_side, scenario), own_side, True, backup_reason)
+    states = np.asarray(states, float)
+    sc = scenario
+    nxt = uav_step_clipped(states[agent], control, sc.T, sc.g, sc.v_min, sc.v_max)
+    pairs = certified(states, sides, sc)
+    partners = [j for j in range(len(states)) if j != agent and pairs[agent, j]]
+    partner_disks = [backup_disk(states[j], sides[j], sc) for j in partners]
+    best_side, best = own_side, -np.inf
+    for side in (own_side, -own_side):
+        disk = backup_disk(nxt, side, sc)
+        least = min((disk_margin(disk, d, sc.min_separation) for d in partner_disks), default=0.0)
+        if least > best:
+            best_side, best = side, least
+    if best >= 0.0:
+        return Proposal(agent, np.asarray(control, float), best_side, False)
+    return Proposal(
+        agent,
+        backup_control(own_side, sc),
+        own_side,
+        True,
+        f"no certified disk after the plan's control ({-best:.3g} m short)",
+    )
+
+
+def priority(n_uavs: int, step: int) -> list[int]:
+    """The step's priority order of step 2: agent (step mod N) first, then on cyclically."""
+    return [(step + i) % n_uavs for i in range(n_uavs)]
+
+
+def accepted(
+    agent: int, proposals: list[Proposal], states: np.ndarray, sides: np.ndarray, scenario, step
+) -> tuple[bool, str | None]:
+    """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (kept,
+    why not). Every agent computes the same answers, from the same broadcast data."""
+    sc = scenario
+    states = np.asarray(states, float)
+    pairs = certified(states, sides, sc)
+    new_disks = {}
+    kept: list[int] = []
+    for i in priority(len(states), step):
+        prop = proposals[i]
+        nxt = uav_step_clipped(states[i], prop.control, sc.T, sc.g, sc.v_min, sc.v_max)
+        disk = backup_disk(nxt, prop.side, sc)
+        clash = None
+        if not prop.backup:
+            clash = next(
+                (
+                    j
+                    for j in kept
+                    if pairs[i, j] and disk_margin(disk, new_disks[j], sc.min_separation) < 0.0
+                ),
+                None,
+            )
+        if i == agent:
+            if clash is not None:
+                return False, f"its new disk conflicts with agent {clash}'s, kept first"
+            return True, None
+        if not prop.backup and clash is None:
+            kept.append(i)
+            new_disks[i] = disk
+    raise ValueError(f"agent {agent} is not among the {len(states)} proposals")
