@@ -1,30 +1,27 @@
-"""Minimum separation (``uav.min_separation``): off it adds nothing to the NLP; on, every plan
-and the closed loop keep the UAVs apart, and a start closer than it is reported and left."""
+"""Minimum separation (``uav.min_separation``): off it adds nothing to the NLP; on, the
+backup circles are what the geometry says, the protocol keeps every certified pair s apart in
+closed loop for every policy, and a start closer than s is reported and left."""
 
 from __future__ import annotations
 
+import importlib.util
+import math
 from dataclasses import replace as replace_dc
 
 import casadi as ca
 import numpy as np
 import pytest
 
+from nbo_casadi import backup
 from nbo_casadi.inspection import g_names, inspect, x_names
-from nbo_casadi.nbo import (
-    CommParams,
-    PlanInputs,
-    ProblemStructure,
-    build_problem,
-    encode_comm,
-    own_pairs,
-    separation_segments,
-    side_pairs,
-)
+from nbo_casadi.kinematics import uav_step_clipped
+from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem, encode_comm
 from nbo_casadi.scenario import ScenarioError, load_scenario, parse_scenario, replace
 from nbo_casadi.search import AgentFrame, SequenceScorer, exhaustive_search, true_cost
+from nbo_casadi.separation import PLAN_BUFFER, separation_rows
 from nbo_casadi.simulation import run
 
-from .conftest import SCENARIOS
+from .conftest import ROOT, SCENARIOS
 
 S = 25.0
 TOL = 1e-6
@@ -53,14 +50,12 @@ def one_target(x=0.0, y=0.0):
 
 
 def assert_kept(result, s=S):
-    """Every planned instant (nodes and between) and every simulated step and the flight
-    between steps keep at least s."""
+    """Every simulated step and the straight flight between steps keep at least s, every
+    pair stays certified, and every plan flown keeps its rows."""
     for step in result.steps:
         assert step["min_uav_distance"] >= s - TOL, step["step"]
         assert step["min_uav_distance_to_next"] >= s - TOL, step["step"]
-        assert not step["separation_violated"]
-        for d in step["decisions"]:
-            assert d["planned_min_distance"] >= s - TOL, (step["step"], d["agent"])
+        assert not step["separation_violated"] and step["uncertified_pairs"] == []
     assert result.metrics["separation_violations"] == 0
     assert result.metrics["min_uav_distance_between_steps"] >= s - TOL
 
@@ -91,12 +86,12 @@ def test_off_adds_nothing_and_on_adds_only_the_separation_block(
     assert list(off.p_groups)[-1] == "beta"
 
     on = build_problem(replace(base, **{"uav.min_separation": S}), st)
-    segments, sides = len(separation_segments(st)), len(side_pairs(st))
+    rows = len(separation_rows(st))
     assert on.n_x == off.n_x and on.n_lifted == off.n_lifted
-    assert on.n_slack == segments + sides
-    assert len(on.lbx) == len(off.lbx) + 2 * segments + sides  # a normal and a slack each
+    assert on.n_slack == rows
+    assert len(on.lbx) == len(off.lbx) + rows  # a slack each, no other variable
     a, b = on.g_groups["separation"]
-    assert (a, b) == (len(off.lbg), len(off.lbg) + 2 * segments + sides) == (a, len(on.lbg))
+    assert (a, b) == (len(off.lbg), len(off.lbg) + rows) == (a, len(on.lbg))
     np.testing.assert_array_equal(on.lbg[:a], off.lbg)
     np.testing.assert_array_equal(on.ubg[:a], off.ubg)
     assert np.all(on.lbg[a:] == 0) and np.all(on.ubg[a:] == np.inf)
@@ -117,14 +112,14 @@ def test_off_adds_nothing_and_on_adds_only_the_separation_block(
     )
     p_off = off.pack_params(inputs, CommParams.none(st))
     p_on = on.pack_params(inputs, CommParams.none(st))
-    np.testing.assert_array_equal(p_on[: len(p_off)], p_off)  # + the obstacles' states
-    x = off.rollout(states, rng.uniform(-0.3, 0.3, (N, H, 2)))
+    np.testing.assert_array_equal(p_on[: len(p_off)], p_off)  # + the sides, the obstacles
+    x = off.rollout(states, rng.uniform(-0.05, 0.05, (N, H, 2)))  # 400 m apart: disks kept
     assert on.objective(x, p_on) == off.objective(x, p_off)
     assert on.separation_penalty(x, p_on) == 0.0
     f_on = ca.Function("f", [on.nlp["x"], on.nlp["p"]], [on.nlp["f"]])
     f_off = ca.Function("f", [off.nlp["x"], off.nlp["p"]], [off.nlp["f"]])
     on_x0 = on.nlp_x0(x, p_on)
-    assert np.all(on_x0[len(off.lbx) + segments :] == 0.0)  # the least slacks: none
+    assert np.all(on_x0[len(off.lbx) :] == 0.0)  # the least slacks: none
     f = float(f_off(off.nlp_x0(x, p_off), p_off))
     assert float(f_on(on_x0, p_on)) == f
     if not off.n_lifted:  # the nested NLP's f is J itself
@@ -138,27 +133,166 @@ def test_key_is_validated(two_uav):
     assert replace(two_uav, **{"uav.min_separation": 40}).min_separation == 40.0
     with pytest.raises(ScenarioError, match="uav.min_separation"):
         replace(two_uav, **{"uav.min_separation": -1.0})
+    # a full-bank step at Vmin turning 180 deg or more has no backup circle
+    with pytest.raises(ScenarioError, match="uav.speed_min.*180 deg"):
+        replace(two_uav, **{"uav.min_separation": S, "uav.speed_min": 2.0, "uavs": None})
 
 
-# ----- on: plans and the closed loop ----------------------------------------------------------
-def test_head_on_keeps_the_separation_in_every_plan_and_step(two_uav):
+# ----- the backup circle -----------------------------------------------------------------------
+@pytest.mark.parametrize("V,side", [(10.0, 1), (20.0, -1), (30.0, 1)])
+def test_the_backup_polygon_lies_on_its_circle_and_keeps_it(two_uav, V, side):
+    """Flying the backup control in the simulator's own law keeps every node on the circle
+    (radius rho, centre fixed) and every straight step inside the disk, at least
+    rho cos(Delta / 2) from the centre; rho is near the continuous V^2 / (g tan phi)."""
+    sc = two_uav
+    state = np.array([12.0, -7.0, V, 0.4])
+    (c, rho) = backup.backup_disk(state, side, sc)
+    delta = sc.g * sc.T * math.tan(sc.phi_max) / V
+    assert rho == pytest.approx(V * sc.T / (2 * math.sin(delta / 2)), rel=1e-14)
+    assert rho == pytest.approx(V**2 / (sc.g * math.tan(sc.phi_max)), rel=0.05)
+    u = backup.backup_control(side, sc)
+    for _ in range(40):
+        nxt = uav_step_clipped(state, u, sc.T, sc.g, sc.v_min, sc.v_max)
+        assert np.hypot(*(nxt[:2] - c)) == pytest.approx(rho, abs=1e-9)
+        mid = (state[:2] + nxt[:2]) / 2
+        assert np.hypot(*(mid - c)) == pytest.approx(rho * math.cos(delta / 2), abs=1e-9)
+        np.testing.assert_allclose(backup.backup_disk(nxt, side, sc)[0], c, atol=1e-9)
+        state = nxt
+    assert state[2] == V  # the speed is held
+
+
+def test_the_step_from_a_state_is_a_chord_of_both_disks_whatever_the_control(two_uav):
+    sc = two_uav
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        state = np.array([*rng.uniform(-100, 100, 2), rng.uniform(10, 30), rng.uniform(-4, 4)])
+        control = rng.uniform([-sc.f_max, -sc.phi_max], [sc.f_max, sc.phi_max])
+        nxt = uav_step_clipped(state, control, sc.T, sc.g, sc.v_min, sc.v_max)
+        for side in backup.SIDES:
+            c, rho = backup.backup_disk(state, side, sc)
+            assert np.hypot(*(nxt[:2] - c)) == pytest.approx(rho, abs=1e-9)
+
+
+def test_initial_sides_turn_the_disks_apart(two_uav):
+    sc = replace(two_uav, **{"uav.min_separation": S})
+    # side by side 60 m apart, heading north at 20 m/s (rho = 41 m): only outward sides work
+    states = np.array([[-30.0, 0.0, 20.0, np.pi / 2], [30.0, 0.0, 20.0, np.pi / 2]])
+    sides = backup.initial_sides(states, sc)
+    assert list(sides) == [1, -1]  # left (west) for the west one, right (east) for the east
+    m = backup.margins(states, sides, sc)[0, 1]
+    rho = backup.backup_radius(20.0, sc)
+    delta = backup.turn_per_step(20.0, sc)
+    # the centres sit rho cos(Delta/2) out of line and rho sin(Delta/2) ahead, each
+    assert m == pytest.approx(60.0 + 2 * rho * math.cos(delta / 2) - 2 * rho - S, abs=1e-9)
+    assert backup.recoverable(states, sc)
+    assert not backup.recoverable(states * [0.1, 1, 1, 1], sc)  # 6 m apart: none works
+
+
+# ----- the protocol ----------------------------------------------------------------------------
+def test_a_clash_of_new_disks_is_settled_by_priority_and_the_loser_flies_its_backup(two_uav):
+    """Two proposals each fine against the other's committed disk but not against each
+    other's new one: the agent first in the step's order keeps its own, the other flies its
+    backup, and every agent computes the same answer from the broadcast proposals."""
+    sc = replace(two_uav, **{"uav.min_separation": S})
+    # 120 m apart heading at each other, 40 m offset, disks on their outer sides
+    states = np.array([[-60.0, 0.0, 20.0, 0.0], [60.0, 40.0, 20.0, np.pi]])
+    sides = np.array([1, -1])
+    assert backup.certified(states, sides, sc)[0, 1]
+    controls = [np.array([sc.f_max, sc.phi_max]), np.array([0.0, sc.phi_max])]  # both left
+    props = [backup.propose(i, controls[i], states, sides, sc) for i in range(2)]
+    assert [(p.backup, p.side) for p in props] == [(False, -1), (False, 1)]  # sides switched
+    nxt = [uav_step_clipped(states[i], controls[i], sc.T, sc.g, sc.v_min, sc.v_max) for i in (0, 1)]
+    new = [backup.backup_disk(nxt[i], props[i].side, sc) for i in range(2)]
+    assert backup.disk_margin(new[0], new[1], S) < -40.0  # the new disks clash
+    for step in (0, 1):
+        first, second = backup.priority(2, step)
+        answers = {i: backup.accepted(i, props, states, sides, sc, step) for i in range(2)}
+        assert answers[first] == (True, None)
+        assert answers[second][0] is False and f"agent {first}" in answers[second][1]
+        # the loser's backup keeps its committed disk, which the winner was checked against
+        kept = backup.backup_disk(states[second], sides[second], sc)
+        assert backup.disk_margin(new[first], kept, S) >= 0.0
+    # a backup proposal is always kept, and keeps the committed disk
+    bk = backup.propose(1, controls[1], states, sides, sc, backup_reason="test")
+    assert bk.backup and bk.side == -1 and bk.reason == "test"
+    np.testing.assert_array_equal(bk.control, backup.backup_control(-1, sc))
+    assert backup.accepted(1, [props[0], bk], states, sides, sc, 0) == (True, None)
+
+
+def test_a_proposal_that_cannot_be_certified_becomes_the_backup(two_uav):
+    sc = replace(two_uav, **{"uav.min_separation": S})
+    # UAV 1, 100 m east at 30 m/s, heads straight for UAV 0 (heading north, disk to the west)
+    states = np.array([[0.0, 0.0, 20.0, np.pi / 2], [100.0, 0.0, 30.0, np.pi]])
+    sides = np.array([1, 1])
+    assert backup.certified(states, sides, sc)[0, 1]
+    right = np.array([0.0, -sc.phi_max])  # turning right (north): either new disk reaches over
+    nxt = uav_step_clipped(states[1], right, sc.T, sc.g, sc.v_min, sc.v_max)
+    other = backup.backup_disk(states[0], 1, sc)
+    best = max(backup.disk_margin(backup.backup_disk(nxt, s_, sc), other, S) for s_ in (1, -1))
+    assert best == pytest.approx(-9.47, abs=0.01)
+    prop = backup.propose(1, right, states, sides, sc)
+    assert prop.backup and prop.side == 1 and "9.47 m short" in prop.reason
+    np.testing.assert_array_equal(prop.control, backup.backup_control(1, sc))
+    # turning left instead keeps a certified disk: proposed as it is
+    assert not backup.propose(1, -right, states, sides, sc).backup
+
+
+# ----- the closed loop -------------------------------------------------------------------------
+def _stress_tool():
+    spec = importlib.util.spec_from_file_location(
+        "stress_separation", ROOT / "tools" / "stress_separation.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+STRESS_SLICE = 12  # scenes of tools/stress_separation.py: each kind three times, N = 2..4
+
+
+@pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
+def test_the_stress_slice_keeps_the_separation_for_every_policy(policy):
+    """Head-on at 180 / 150 / 120 degrees, overtaking, converging and random starts, every
+    beta and objective in turn: no step of a recoverable start comes closer than s."""
+    tool = _stress_tool()
+    scenes = tool.stress_scenes(STRESS_SLICE, seed=0, max_uavs=4)
+    kinds = {name.split("_", 1)[1].rstrip("0123456789_") for name, _ in scenes}
+    assert kinds == {"head_on", "overtake", "converge", "random"}
+    rows = [tool.run_scene((name, spec, policy, 8, 3)) for name, spec in scenes]
+    assert sum(r["recoverable"] for r in rows) >= 10
+    for r in rows:
+        assert r["error"] is None, r
+        if r["recoverable"]:
+            assert r["violations"] == 0 and r["uncertified_steps"] == 0, r
+            assert r["min_distance"] >= S - TOL, r
+    assert min(r["min_distance"] for r in rows) < 3 * S  # and the scenes do bring them close
+
+
+def test_head_on_keeps_the_separation_in_every_step(two_uav):
     off = run(scene(two_uav, 0.0, HEAD_ON, one_target()))
     assert off.metrics["min_uav_distance_between_steps"] < 5.0  # without it they all but collide
-    on = run(scene(two_uav, S, HEAD_ON, one_target()))
-    assert_kept(on)
-    assert on.metrics["min_uav_distance"] < 60.0  # and it binds
+    for policy in ("nbo", "greedy"):
+        on = run(scene(two_uav, S, HEAD_ON, one_target(), policy=policy))
+        assert_kept(on)
+        assert on.metrics["min_uav_distance"] < 60.0  # and it binds
+        assert all(d["side"] in (1, -1) for st in on.steps for d in st["decisions"])
 
 
-def test_greedy_keeps_clear_of_the_others_straight_line_motion(two_uav):
-    off = run(scene(two_uav, 0.0, HEAD_ON, one_target(), policy="greedy"))
-    assert off.metrics["min_uav_distance_between_steps"] < 5.0
-    sc = scene(two_uav, S, HEAD_ON, one_target(), policy="greedy")
-    on = run(sc)
-    for step in on.steps:
-        assert step["min_uav_distance"] >= S - TOL
-        assert step["min_uav_distance_to_next"] >= S - TOL
-    problem = build_problem(sc, ProblemStructure(1, 1, 4, 0, n_obstacles=1))
-    assert problem.p_groups["obstacles"][1] - problem.p_groups["obstacles"][0] == 4
+def test_a_failed_solve_flies_the_backup_and_stays_separated(two_uav, monkeypatch):
+    """Whatever the planners return (here: every solve fails), the pair stays separated:
+    each UAV flies its backup circle."""
+    from nbo_casadi.nbo import NBOProblem, SolveResult
+
+    def fail(self, p, x0):
+        return SolveResult(np.asarray(x0, float), float("nan"), "injected", False, 0, 0.0)
+
+    monkeypatch.setattr(NBOProblem, "solve", fail)
+    result = run(scene(two_uav, S, HEAD_ON, one_target(), steps=10))
+    assert_kept(result)
+    for step in result.steps:
+        for d in step["decisions"]:
+            assert d["fallback"] == "backup circle" and d["backup"] == "no solve succeeded"
+            assert d["control"] == pytest.approx([0.0, d["side"] * two_uav.phi_max])
 
 
 def test_a_start_closer_than_the_separation_is_logged_and_left(two_uav):
@@ -166,27 +300,31 @@ def test_a_start_closer_than_the_separation_is_logged_and_left(two_uav):
         {"x": -150.0, "y": 0.0, "vx": -3.0, "vy": 3.0},
         {"x": 150.0, "y": 0.0, "vx": 3.0, "vy": 3.0},
     ]
-    result = run(scene(two_uav, S, TOO_CLOSE, targets, steps=8))
+    sc = scene(two_uav, S, TOO_CLOSE, targets, steps=10)
+    assert not backup.recoverable(np.array(sc.uav_states), sc)
+    result = run(sc)
     steps = result.steps
-    assert len(steps) == 8 and result.error is None
-    # node 0 and node 1 follow from the start: both steps are marked, so are the plans
+    assert len(steps) == 10 and result.error is None
+    # node 0 and node 1 follow from the start: both steps are marked, and the pair logged
     assert steps[0]["min_uav_distance"] == pytest.approx(10.0)
-    assert steps[0]["separation_violated"] and steps[1]["separation_violated"]
-    for d in steps[0]["decisions"]:
-        assert d["separation_violated"] and d["separation_shortfall"] == pytest.approx(15.0)
-        assert d["planned_min_distance"] == pytest.approx(10.0)
-    assert result.metrics["separation_violations"] >= 2
+    assert steps[0]["separation_violated"] and steps[0]["uncertified_pairs"] == [[0, 1]]
+    assert result.metrics["separation_violations"] >= 1
     assert result.metrics["min_uav_distance"] == pytest.approx(10.0)
-    # ... and from step 2 on (the first the controls reach) the UAVs are apart again
-    for step in steps[2:]:
+    # ... within LEAVE steps the UAVs are s apart, and within CERTIFY the pair is certified
+    # and stays so: from then on the guarantee holds
+    LEAVE, CERTIFY = 5, 6
+    for step in steps[LEAVE:]:
         assert step["min_uav_distance"] >= S - TOL and not step["separation_violated"]
+    for step in steps[CERTIFY:]:
+        assert step["uncertified_pairs"] == []
 
 
 def test_true_cost_makes_a_violating_plan_lose(two_uav):
     sc = replace(two_uav, **{"uav.min_separation": S, "planner.horizon": 3, "planner.history": 0})
     st = ProblemStructure(2, 2, 3, 0)
     problem = build_problem(sc, st)
-    states = np.array([[-20.0, 0.0, 20.0, 0.0], [20.0, 0.0, 20.0, np.pi]])  # head-on, 40 m
+    # head-on 200 m apart at 20 m/s, left backups: certified (disks on either side of the line)
+    states = np.array([[-100.0, 0.0, 20.0, 0.0], [100.0, 0.0, 20.0, np.pi]])
     inputs = PlanInputs(
         states,
         np.array(sc.target_states),
@@ -195,22 +333,26 @@ def test_true_cost_makes_a_violating_plan_lose(two_uav):
         np.zeros((0, 2, 2)),
         np.array([1.0, 0.0]),
         1.0,
+        backup_sides=np.array([1, 1]),
     )
     p = problem.pack_params(inputs, CommParams.none(st))
-    straight = problem.rollout(states, np.zeros((2, 3, 2)))  # flies through the other
+    # both bank right, toward each other's disk: the plan breaks its rows
+    toward = np.zeros((2, 3, 2))
+    toward[:, :, 1] = -sc.phi_max
+    bad = problem.rollout(states, toward)
     seq = (None,) * 3
-    cost, terms = true_cost(problem, straight, inputs, 0, seq)
-    penalty = problem.separation_penalty(straight, p)
+    cost, terms = true_cost(problem, bad, inputs, 0, seq)
+    penalty = problem.separation_penalty(bad, p)
     assert penalty > 1e3 and terms.separation == penalty
     assert cost == pytest.approx(terms.trace.sum() + terms.comm.sum() + terms.ectg.sum() + penalty)
-    assert problem.min_distance(straight, p) < 1.0
-    assert problem.separation_shortfall(straight, p) > S - 1.0
-    # the plan returned keeps apart what can be kept: only the fixed first step (node 0 to 1,
-    # 40 m closing to 0) stays short
-    plan = exhaustive_search(problem, inputs, 0, 0, straight)
-    assert plan.cost < cost
-    x = problem.states(plan.x)[:, :, :2]
-    assert np.min(np.linalg.norm(x[0, 1:] - x[1, 1:], axis=-1)) >= S - TOL
+    assert problem.separation_shortfall(bad, p) > 10.0
+    # the backups keep every row: no penalty
+    backups = np.zeros((2, 3, 2))
+    backups[:, :, 1] = sc.phi_max
+    assert problem.separation_penalty(problem.rollout(states, backups), p) == 0.0
+    # the plan returned keeps every row
+    plan = exhaustive_search(problem, inputs, 0, 0, bad)
+    assert plan.cost < cost and plan.separation_shortfall < TOL
 
 
 def test_lifted_and_nested_solve_the_same_separated_plan(two_uav):
@@ -219,7 +361,7 @@ def test_lifted_and_nested_solve_the_same_separated_plan(two_uav):
     nested = build_problem(replace(sc, **{"solver.formulation": "nested"}), st)
     lifted = build_problem(replace(sc, **{"solver.formulation": "lifted"}), st)
     # converging on two targets between them, talking every step at beta 100: they close in
-    states = np.array([[-60.0, 0.0, 20.0, 0.6], [60.0, 0.0, 20.0, np.pi - 0.6]])
+    states = np.array([[-80.0, 0.0, 20.0, 0.6], [80.0, 0.0, 20.0, np.pi - 0.6]])
     inputs = PlanInputs(
         states,
         np.array([[0.0, 40.0, 0.0, 0.0], [0.0, 60.0, 0.0, 0.0]]),
@@ -228,6 +370,7 @@ def test_lifted_and_nested_solve_the_same_separated_plan(two_uav):
         np.zeros((0, 2, 2)),
         np.array([1.0, 0.0]),
         100.0,
+        backup_sides=np.array([1, -1]),
     )
     x0 = nested.initial_guess(states, None)
     p_none = nested.pack_params(inputs, CommParams.none(st))
@@ -237,7 +380,8 @@ def test_lifted_and_nested_solve_the_same_separated_plan(two_uav):
     assert a.success and b.success
     assert b.objective == pytest.approx(a.objective, rel=1e-6)
     for problem, sol in ((nested, a), (lifted, b)):
-        assert problem.min_distance(sol.x, p) == pytest.approx(S, abs=TOL)  # it binds
+        margins = problem.separation_values(sol.x, p)["margin"]
+        assert np.min(margins) == pytest.approx(PLAN_BUFFER, abs=1e-4)  # it binds
         assert problem.separation_shortfall(sol.x, p) < TOL
         assert problem.separation_penalty(sol.x, p) < 1e-3  # the slacks are ~0
 
@@ -248,25 +392,17 @@ def test_inspect_lists_the_separation_rows_as_their_own_group(two_uav):
     report, problem, _ = inspect(sc, agent=1, step=2)
     rows = {row["group"]: row for row in report["constraints"]}
     st = problem.structure
-    n_rows = 2 * len(separation_segments(st)) + len(side_pairs(st))
-    assert rows["separation"]["size"] == n_rows
-    n_seg = len(separation_segments(st))
-    assert rows["separation"]["bounds"] == {
-        "start": [[0.0, np.inf, n_seg]],  # each segment's two rows, >= 0
-        "end": [[0.0, np.inf, n_seg]],
-        "all": [[0.0, np.inf, len(side_pairs(st))]],  # the side rows
-    }
+    assert st.own_sensor_only  # the agent frame: the agent's own rows only
+    assert rows["separation"]["size"] == len(separation_rows(st)) == 1 + 4
     gn = g_names(problem)
     a, b = problem.g_groups["separation"]
-    assert gn[a : a + 2] == ["separation[0](0,1).start", "separation[0](0,1).end"]
-    clear = [f"separation_clear[{k}](0,1).start" for k in range(1, 4)]
-    assert all(name in gn[a:b] for name in clear) and gn[b - 1] == "separation_side[2](0,1)"
-    assert len(own_pairs(st)) == 1  # the agent frame: the agent's own rows only
+    assert gn[a:b] == ["separation_commit[1](0,1)"] + [
+        f"separation_plan[{k}](0,1)" for k in range(1, 5)
+    ]
     xn = x_names(problem)
-    assert "separation_slack:separation_side[2](0,1)" in xn
-    assert "separation_normal:separation[3](0,1)" in xn
+    assert "separation_slack:separation_plan[4](0,1)" in xn
     groups = {row["group"] for row in report["variables"]}
-    assert {"separation_normal", "separation_slack"} <= groups
+    assert "separation_slack" in groups and "separation_normal" not in groups
 
 
 def test_agent_frame_and_scorer_see_the_same_penalty(three_uav):
@@ -275,7 +411,7 @@ def test_agent_frame_and_scorer_see_the_same_penalty(three_uav):
     sc = replace(three_uav, **{"uav.min_separation": S, "planner.horizon": 3})
     st = ProblemStructure(3, 2, 3, 1)
     problem = build_problem(sc, st)
-    states = np.array([[0.0, 0.0, 20.0, 0.3], [30.0, 5.0, 22.0, 2.0], [-20.0, 40.0, 25.0, -1.0]])
+    states = np.array([[0.0, 0.0, 20.0, 0.3], [60.0, 5.0, 22.0, 2.0], [-20.0, 90.0, 25.0, -1.0]])
     inputs = PlanInputs(
         states,
         np.array([[0.0, 50.0, 1.0, 1.0], [50.0, 0.0, 0.0, 0.0]]),
@@ -284,8 +420,10 @@ def test_agent_frame_and_scorer_see_the_same_penalty(three_uav):
         np.array([[[0.0, 45.0], [50.0, 0.0]]]),
         np.array([0.0, 1.0, 0.0]),
         2.0,
+        backup_sides=np.array([1, -1, 1]),
     )
     frame = AgentFrame(problem, inputs, 1)
+    np.testing.assert_array_equal(frame.inputs.backup_sides, [-1, 1, 1])
     rng = np.random.default_rng(1)
     seq = ((0, 0), None, (2, 1))
     framed = tuple(None if d is None else (int(frame.inv[d[0]]), d[1]) for d in seq)
@@ -299,4 +437,4 @@ def test_agent_frame_and_scorer_see_the_same_penalty(three_uav):
         indices = [scorer.options[k].index(d) for k, d in enumerate(framed)]
         assert scorer.cost(indices) == pytest.approx(world, rel=1e-12)
         penalties.append(terms.separation)
-    assert min(penalties) > 0  # the random plans break the separation: the penalty is there
+    assert max(penalties) > 0  # the random plans break the separation: the penalty is there
