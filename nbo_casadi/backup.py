@@ -27,13 +27,14 @@ its own disk), and flying their backups would keep it forever. Every step:
    *current* disk, or the agent proposes its backup (f = 0, phi = sigma_i phi_max), which
    keeps D_i itself.
 2. The proposals are broadcast; every agent runs the same deterministic rule on them
-   (:func:`accepted`): in the step's priority order (agent k mod N first), a proposal is
-   kept when its new disk is certified against the new disk of every certified partner kept
-   before it; otherwise that agent flies its backup.
+   (:func:`accepted`): in the step's priority order (agent k mod N first) each agent's
+   final disk is settled in turn: its proposal (with either side) if that disk is certified
+   against the final disk of every certified partner settled before it and the committed
+   disk of every partner after it; otherwise that agent flies its backup.
 
-Every certified pair then ends the step certified: (backup, backup) keeps both disks; (new,
-backup) was checked in 1; (new, new) in 2. A rejection never undoes a check, because a
-backup keeps the very disk the others were checked against. By induction a pair certified
+Every certified pair then ends the step certified: of the two, the one settled later was
+checked against the other's final disk, or is its backup, which keeps its committed disk,
+against which the earlier one was checked. By induction a pair certified
 once never comes closer than s, at the steps or between them, whatever the planners return
 and whether or not their solves succeed. A pair that starts uncertified (the start is not
 in the recoverable set) is logged each step; its planners minimise its disks' shortfall,
@@ -198,33 +199,35 @@ def priority(n_uavs: int, step: int) -> list[int]:
 
 def accepted(
     agent: int, proposals: list[Proposal], states: np.ndarray, sides: np.ndarray, scenario, step
-) -> tuple[bool, str | None]:
+) -> tuple[bool, int, str | None]:
     """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (kept,
-    why not). Every agent computes the same answers, from the same broadcast data."""
+    side, why not). In the step's :func:`priority` order each agent's final disk is settled
+    in turn: its proposed control with its proposed side, else with the other side, the
+    first whose disk is certified against the final disk of every certified partner settled
+    before it and the committed disk of every one after it; else its backup (its committed
+    disk). Every agent computes the same answers, from the same broadcast data."""
     sc = scenario
     states = np.asarray(states, float)
     pairs = certified(states, sides, sc)
-    new_disks = {}
-    kept: list[int] = []
+    final = [backup_disk(x, side, sc) for x, side in zip(states, sides, strict=True)]
     for i in priority(len(states), step):
         prop = proposals[i]
-        nxt = uav_step_clipped(states[i], prop.control, sc.T, sc.g, sc.v_min, sc.v_max)
-        disk = backup_disk(nxt, prop.side, sc)
-        clash = None
+        outcome = (True, int(sides[i]), None)
         if not prop.backup:
-            clash = next(
-                (
-                    j
-                    for j in kept
-                    if pairs[i, j] and disk_margin(disk, new_disks[j], sc.min_separation) < 0.0
-                ),
-                None,
-            )
-        if i == agent:
+            nxt = uav_step_clipped(states[i], prop.control, sc.T, sc.g, sc.v_min, sc.v_max)
+            partners = [j for j in range(len(states)) if j != i and pairs[i, j]]
+            clash = None
+            for side in (prop.side, -prop.side):
+                disk = backup_disk(nxt, side, sc)
+                clash = next(
+                    (j for j in partners if disk_margin(disk, final[j], sc.min_separation) < 0),
+                    None,
+                )
+                if clash is None:
+                    final[i], outcome = disk, (True, side, None)
+                    break
             if clash is not None:
-                return False, f"its new disk conflicts with agent {clash}'s, kept first"
-            return True, None
-        if not prop.backup and clash is None:
-            kept.append(i)
-            new_disks[i] = disk
+                outcome = (False, int(sides[i]), f"its new disk conflicts with agent {clash}'s")
+        if i == agent:
+            return outcome
     raise ValueError(f"agent {agent} is not among the {len(states)} proposals")

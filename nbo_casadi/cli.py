@@ -60,8 +60,37 @@ def summary_table(metrics: dict) -> str:
         ("steps closer than the separation", f"{metrics['separation_violations']}"),
         ("plans short of the separation", f"{metrics['planned_separation_violations']}"),
     ]
+    if metrics.get("recoverable_start") is not None:  # the backup-circle guarantee
+        rows += [
+            ("start recoverable (separation guaranteed)", str(metrics["recoverable_start"])),
+            ("steps with an uncertified UAV pair", f"{metrics['uncertified_steps']}"),
+            ("decisions that flew the backup circle", f"{metrics['backup_decisions']}"),
+        ]
     width = max(len(r[0]) for r in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def warn_unrecoverable(scenario, prog: str) -> None:
+    """Say on stderr when the start is outside the separation's recoverable set
+    (docs/model.md, 11): which pairs the guarantee does not cover until they are parted."""
+    if scenario.min_separation <= 0 or scenario.n_uavs < 2:
+        return
+    import numpy as np
+
+    from . import backup
+    from .simulation import uncertified_pairs
+
+    states = np.array(scenario.uav_states, float)
+    pairs = uncertified_pairs(states, backup.initial_sides(states, scenario), scenario)
+    if pairs:
+        listed = ", ".join(f"{a}-{b}" for a, b in pairs)
+        print(
+            f"{prog}: warning: the start is outside the recoverable set of the "
+            f"{scenario.min_separation:g} m separation: the backup circles of UAV pairs "
+            f"{listed} overlap, so the separation is not guaranteed for them until the plans "
+            "part them (each step's 'uncertified_pairs' in results.json)",
+            file=sys.stderr,
+        )
 
 
 def solve_main(argv: list[str] | None = None) -> int:
@@ -116,6 +145,7 @@ def _solve_into(args, scenario, out: Path) -> int:
             )
             return EXIT_BAD_INPUT
 
+    warn_unrecoverable(scenario, "nbo-solve")
     progress = None
     if not args.quiet:
         from tqdm import tqdm

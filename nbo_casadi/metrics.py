@@ -1,4 +1,4 @@
-"""Metrics of one run (docs/model.md, 12).
+"""Metrics of one run (docs/model.md, 13).
 
 - average target-location error: per step, the squared distance between each target's true
   position and each agent's estimate of it, averaged over agents and targets; then the mean
@@ -13,7 +13,10 @@
   |p_a - p_b| (``min_uav_distance``), and the same along the straight flight between steps
   (``min_uav_distance_between_steps``, <= the former); with a minimum separation, the steps
   that come closer than it, at the step or on the way to the next (``separation_violations``),
-  and the decisions whose chosen plan fell short of it (``planned_separation_violations``).
+  and the decisions whose chosen plan fell short of it (``planned_separation_violations``);
+  whether the start was recoverable (``recoverable_start``: every pair certified, docs/model.md,
+  11; None with no separation), the steps with an uncertified pair (``uncertified_steps``) and
+  the decisions that flew their backup circle instead of the plan (``backup_decisions``).
 """
 
 from __future__ import annotations
@@ -68,6 +71,13 @@ def summarize(step_log: Sequence[dict]) -> dict:
         "separation_violations": sum(bool(s.get("separation_violated")) for s in step_log),
         "planned_separation_violations": sum(
             bool(d.get("separation_violated")) for s in step_log for d in s["decisions"]
+        ),
+        "recoverable_start": None
+        if not step_log or "uncertified_pairs" not in step_log[0]
+        else not step_log[0]["uncertified_pairs"],
+        "uncertified_steps": sum(bool(s.get("uncertified_pairs")) for s in step_log),
+        "backup_decisions": sum(
+            d.get("backup") is not None for s in step_log for d in s["decisions"]
         ),
     }
 

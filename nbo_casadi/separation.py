@@ -101,11 +101,17 @@ def separation_block(scenario, structure, state, P: dict) -> SeparationBlock:
         scenario.v_max, scenario
     )
 
+    disks: dict = {}  # each disk built once, shared by its rows
+
     def disk(j, k):  # UAV or obstacle j's backup disk at node k (an obstacle's: committed)
-        if isinstance(j, str):
-            n = int(j[1:])
-            return backup_disk(P["obstacles"][:, n], P["obstacle_sides"][n], scenario)
-        return backup_disk(state(j, k), P["sides"][j], scenario)
+        key = (j, 0) if isinstance(j, str) else (j, k)
+        if key not in disks:
+            if isinstance(j, str):
+                n = int(j[1:])
+                disks[key] = backup_disk(P["obstacles"][:, n], P["obstacle_sides"][n], scenario)
+            else:
+                disks[key] = backup_disk(state(j, k), P["sides"][j], scenario)
+        return disks[key]
 
     def position0(j):
         return P["obstacles"][0:2, int(j[1:])] if isinstance(j, str) else P["s0"][0:2, j]

@@ -347,7 +347,8 @@ def uncertified_pairs(states: np.ndarray, sides: np.ndarray, scenario: Scenario)
     """The UAV pairs [a, b] whose committed backup disks are not s apart (outside the
     guarantee: a start outside the recoverable set, until its planners part them)."""
     ok = backup.certified(states, sides, scenario)
-    return [[a, b] for a, b in zip(*np.triu_indices(len(states), 1), strict=True) if not ok[a, b]]
+    a, b = np.triu_indices(len(states), 1)
+    return [[int(i), int(j)] for i, j in zip(a, b, strict=True) if not ok[i, j]]
 
 
 def settle(state: RunState, decisions: list[Decision]) -> None:
@@ -362,11 +363,12 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
         for i, d in enumerate(decisions)
     ]
     for i, d in enumerate(decisions):
-        kept, why = backup.accepted(
+        kept, side, why = backup.accepted(
             i, proposals, world.uav_states, world.backup_sides, s, state.step
         )
-        if not kept:
-            side = int(world.backup_sides[i])
+        if kept:
+            d.side = side
+        else:
             d.control, d.side, d.backup = backup.backup_control(side, s), side, why
 
 

@@ -207,16 +207,20 @@ def test_a_clash_of_new_disks_is_settled_by_priority_and_the_loser_flies_its_bac
     for step in (0, 1):
         first, second = backup.priority(2, step)
         answers = {i: backup.accepted(i, props, states, sides, sc, step) for i in range(2)}
-        assert answers[first] == (True, None)
-        assert answers[second][0] is False and f"agent {first}" in answers[second][1]
+        assert answers[first] == (True, props[first].side, None)
+        kept, side, why = answers[second]
+        assert not kept and side == sides[second] and f"agent {first}" in why
         # the loser's backup keeps its committed disk, which the winner was checked against
-        kept = backup.backup_disk(states[second], sides[second], sc)
-        assert backup.disk_margin(new[first], kept, S) >= 0.0
+        loser = backup.backup_disk(states[second], sides[second], sc)
+        assert backup.disk_margin(new[first], loser, S) >= 0.0
+        # with the other side its new disk would clash too: the rule tried it
+        flipped = backup.backup_disk(nxt[second], -props[second].side, sc)
+        assert backup.disk_margin(flipped, new[first], S) < 0.0
     # a backup proposal is always kept, and keeps the committed disk
     bk = backup.propose(1, controls[1], states, sides, sc, backup_reason="test")
     assert bk.backup and bk.side == -1 and bk.reason == "test"
     np.testing.assert_array_equal(bk.control, backup.backup_control(-1, sc))
-    assert backup.accepted(1, [props[0], bk], states, sides, sc, 0) == (True, None)
+    assert backup.accepted(1, [props[0], bk], states, sides, sc, 0) == (True, -1, None)
 
 
 def test_a_proposal_that_cannot_be_certified_becomes_the_backup(two_uav):
@@ -312,7 +316,7 @@ def test_a_start_closer_than_the_separation_is_logged_and_left(two_uav):
     assert result.metrics["min_uav_distance"] == pytest.approx(10.0)
     # ... within LEAVE steps the UAVs are s apart, and within CERTIFY the pair is certified
     # and stays so: from then on the guarantee holds
-    LEAVE, CERTIFY = 5, 6
+    LEAVE, CERTIFY = 5, 5
     for step in steps[LEAVE:]:
         assert step["min_uav_distance"] >= S - TOL and not step["separation_violated"]
     for step in steps[CERTIFY:]:

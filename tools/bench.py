@@ -18,8 +18,11 @@ Sections (each can be skipped, see --help):
 - scaling: fast search time per decision on generated scenes, N in {2, 3, 4, 6, 8} UAVs and
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
 - separation: what the minimum UAV separation costs: fast search time per decision on
-  generated scenes (3x2, 3x4, 8x8) with ``uav.min_separation`` at the shipped 25 m and at 0,
-  uncompiled on both sides (the same footing, no compile for the variant);
+  three_uav (12 steps) and generated scenes (3x4, 8x8) with ``uav.min_separation`` at the
+  shipped 25 m and at 0, uncompiled on both sides (the same footing, no compile for the
+  variant), and the ratio of the CPU medians;
+- stress: the separation's stress set (``tools/stress_separation.py``): 200 generated scenes
+  under every policy, violations and least distances per policy and start class;
 - run: wall time of ``nbo-solve scenarios/two_uav.yaml`` end to end, uncompiled and compiled.
 
 Snapshots are the agents' views of real runs (driven by the fast search): own tracks, all
@@ -59,7 +62,7 @@ ACTION_TOL = 0.01  # own control within 1 % of its bound counts as the same kine
 
 
 # ----- snapshots ---------------------------------------------------------------------------------
-SECTIONS = ("build", "timing", "quality", "scaling", "separation", "run")
+SECTIONS = ("build", "timing", "quality", "scaling", "separation", "stress", "run")
 
 
 def scenario(name: str, **overrides):
@@ -315,19 +318,59 @@ def bench_scaling(sizes, steps: int) -> list:
     return rows
 
 
-def bench_separation(sizes, steps: int) -> list:
-    set_compile(False)  # the no-separation variants are new structures: compare uncompiled
+def bench_separation(scenes, steps: int) -> list:
+    """Fast-search decisions with ``uav.min_separation`` at the shipped 25 m and at 0 on the
+    same scenes, uncompiled on both sides (the variant is a new structure: the same footing,
+    no compile), with the ratio of the CPU medians."""
+    set_compile(False)
     rows = []
-    for n, m in sizes:
+    for label, sc0, n_steps in scenes:
+        pair = {}
         for sep in (25.0, 0.0):
-            sc = replace(generated(n, m), **{"uav.min_separation": sep})
-            times = fast_decisions(sc, steps)
-            rows.append({"n_uavs": n, "n_targets": m, "min_separation": sep, **stats(times)})
-            print(
-                f"  separation {sep:g} m, N={n} M={m}: {rows[-1]['median_ms']:.0f} ms", flush=True
+            sc = replace(sc0, **{"uav.min_separation": sep})
+            times = fast_decisions(sc, n_steps or steps)
+            pair[sep] = stats(times)
+            rows.append(
+                {
+                    "scene": label,
+                    "n_uavs": sc.n_uavs,
+                    "n_targets": sc.n_targets,
+                    "min_separation": sep,
+                    **pair[sep],
+                }
             )
+            print(
+                f"  separation {sep:g} m, {label}: {pair[sep]['cpu_median_ms']:.0f} ms CPU",
+                flush=True,
+            )
+        rows[-2]["cpu_ratio"] = pair[25.0]["cpu_median_ms"] / pair[0.0]["cpu_median_ms"]
+        rows[-2]["cpu_p95_ratio"] = pair[25.0]["cpu_p95_ms"] / pair[0.0]["cpu_p95_ms"]
     set_compile(True)
     return rows
+
+
+def bench_stress(scenes: int, steps: int, workers: int) -> dict:
+    """The separation's stress set (tools/stress_separation.py): every policy on ``scenes``
+    generated scenes; the summary per policy and start class."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "stress_separation", ROOT / "tools" / "stress_separation.py"
+    )
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    out = ROOT / "out" / "stress.json"
+    out.parent.mkdir(exist_ok=True)
+    argv = ["--scenes", str(scenes), "--steps", str(steps), "--workers", str(workers)]
+    code = tool.main([*argv, "--json", str(out)])
+    data = json.loads(out.read_text())
+    return {
+        "scenes": scenes,
+        "steps": steps,
+        "exit": code,
+        "wall_s": data["wall_s"],
+        "summary": data["summary"],
+    }
 
 
 def bench_run(compiled_too: bool) -> dict:
@@ -501,20 +544,47 @@ def report(res: dict) -> str:
     if "separation" in res:
         rows = [
             [
-                r["n_uavs"],
-                r["n_targets"],
+                r["scene"],
                 f"{r['min_separation']:g}",
                 f"{r['median_ms']:.0f}",
                 f"{r['p95_ms']:.0f}",
                 f"{r['cpu_median_ms']:.0f}",
+                f"{r['cpu_p95_ms']:.0f}",
+                f"{r['cpu_ratio']:.2f}" if "cpu_ratio" in r else "",
             ]
             for r in res["separation"]
         ]
         out += [
-            "\nminimum separation on and off, fast search, uncompiled (generated scenes, L = 1)",
+            "\nminimum separation on and off, fast search, uncompiled (L = 1)",
             table(
-                rows, ["N", "M", "separation m", "wall median ms", "wall p95 ms", "CPU median ms"]
+                rows,
+                [
+                    "scene",
+                    "separation m",
+                    "wall median ms",
+                    "wall p95 ms",
+                    "CPU median ms",
+                    "CPU p95 ms",
+                    "CPU ratio",
+                ],
             ),
+        ]
+    if "stress" in res:
+        st = res["stress"]
+        rows = [
+            [
+                k,
+                v["scenes"],
+                v["scenes_violated"],
+                f"{v['least_distance']:.2f}",
+                f"{100 * v['backup_share']:.1f}",
+            ]
+            for k, v in st["summary"].items()
+        ]
+        out += [
+            f"\nseparation stress set: {st['scenes']} scenes, {st['steps']} steps "
+            f"({st['wall_s']:.0f} s wall)",
+            table(rows, ["policy/start", "scenes", "violated", "least m", "backup %"]),
         ]
     if "run" in res:
         rows = [
@@ -594,8 +664,19 @@ def main(argv=None) -> int:
             sizes = [(2, 2), (4, 4)]
         res["scaling"] = bench_scaling(sizes, 2 if q else 3)
     if "separation" not in args.skip:
-        sizes = [(2, 2)] if q else [(3, 2), (3, 4), (8, 8)]
-        res["separation"] = bench_separation(sizes, 2 if q else 3)
+        scenes = (
+            [("2x2", generated(2, 2), 2)]
+            if q
+            else [
+                ("three_uav", scenario("three_uav"), 12),
+                ("3x4", generated(3, 4), 4),
+                ("8x8", generated(8, 8), 3),
+            ]
+        )
+        res["separation"] = bench_separation(scenes, 2 if q else 3)
+        print(report({"machine": res["machine"], "separation": res["separation"]}), flush=True)
+    if "stress" not in args.skip:
+        res["stress"] = bench_stress(8 if q else 200, 6 if q else 12, args.workers)
     if "run" not in args.skip:
         res["run"] = bench_run(compiled_too=True)
     res["machine"]["load_end"] = [round(x, 2) for x in os.getloadavg()]
