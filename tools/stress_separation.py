@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -32,6 +33,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# the scenes have many structures (N, M, policy): compiling each would cost more gcc time than
+# the runs; uncompiled unless NBO_COMPILE says otherwise
+os.environ.setdefault("NBO_COMPILE", "0")
 
 from nbo_casadi.backup import recoverable  # noqa: E402
 from nbo_casadi.scenario import load_scenario, parse_scenario  # noqa: E402
