@@ -10,8 +10,8 @@ Scenes (:func:`stress_scenes`, deterministic in ``--seed``), cycling through the
 - ``converge_<N>``: N = 2..8 UAVs on a circle around one target, every one heading for it;
 - ``random_<N>``: N = 2..8 UAVs at random positions, headings and speeds in a square (drawn
   again until the start is recoverable), one to three random targets.
-Every scene cycles beta through 1, 50, 100 and the objective through ``planner.ectg`` none
-and team, so the guarantee is exercised under each. A start is *recoverable* when some
+Every scene cycles beta through 1, 50, 100 and the objective through ``planner.ectg`` none,
+team and own, so the guarantee is exercised under each. A start is *recoverable* when some
 committed sides make every pair's backup disks s apart (``nbo_casadi.backup.recoverable``);
 only there is the separation guaranteed, and the summary counts violations apart for the
 recoverable and the other starts. A violation is a step whose UAVs come closer than s, at
@@ -44,7 +44,7 @@ from nbo_casadi.simulation import SimulationError, run  # noqa: E402
 POLICIES = ("nbo", "greedy", "fixed", "centralized")
 CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
-ECTGS = ("none", "team")
+ECTGS = ("none", "team", "own")
 KINDS = ("head_on", "overtake", "converge", "random")
 
 
