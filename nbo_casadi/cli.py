@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .scenario import POLICIES, SEARCHES, ScenarioError, load_scenario
+from .scenario import POLICIES, SEARCHES, ScenarioError, load_scenario, parse_set
 
 EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -32,6 +32,13 @@ def _solve_parser() -> argparse.ArgumentParser:
     ap.add_argument("--beta", type=float, help="weight of the communication cost")
     ap.add_argument("--policy", choices=POLICIES, help="planner (default: the scenario's)")
     ap.add_argument("--search", choices=SEARCHES, help="comm-sequence search")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override, dotted key and YAML value (repeatable; the flags above win)",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress bar and no table")
     ap.add_argument(
         "--force", action="store_true", help="overwrite another scenario's results in --out"
@@ -104,6 +111,7 @@ def solve_main(argv: list[str] | None = None) -> int:
         "planner.search": args.search,
     }
     try:
+        overrides = {**parse_set(args.set), **{k: v for k, v in overrides.items() if v is not None}}
         scenario = load_scenario(args.scenario, overrides)
     except ScenarioError as exc:
         print(f"nbo-solve: error: {exc}", file=sys.stderr)
@@ -215,7 +223,6 @@ def _mc_parser() -> argparse.ArgumentParser:
 
 def mc_main(argv: list[str] | None = None) -> int:
     """``nbo-mc``: run (or resume) a Monte Carlo study; print the per-cell summary table."""
-    import yaml
 
     from .montecarlo import (
         Engine,
@@ -258,15 +265,12 @@ def mc_main(argv: list[str] | None = None) -> int:
         grid["planner.beta"] = list(dict.fromkeys(args.beta))
     if args.steps is not None:
         common["steps"] = args.steps
-    for item in args.set:
-        key, eq, text = item.partition("=")
-        if not eq or not key:
-            return bad(f"--set expects KEY=VALUE, got {item!r}")
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError:
-            return bad(f"--set {item!r}: the value is not valid YAML")
-        (grid if isinstance(value, list) else common)[key.strip()] = value
+    try:
+        overrides = parse_set(args.set)
+    except ScenarioError as exc:
+        return bad(str(exc))
+    for key, value in overrides.items():
+        (grid if isinstance(value, list) else common)[key] = value
     try:
         study = load_study(args.file, args.runs, args.seed, grid, common, args.out)
         engine = Engine(args.workers, args.scheduler, args.dask)

@@ -508,6 +508,22 @@ def parse_scenario(
     )
 
 
+def parse_set(items: list[str], prog: str = "--set") -> dict[str, Any]:
+    """``KEY=VALUE`` overrides as the commands' ``--set`` takes them: a dotted scenario key
+    and a YAML value (``uav.min_separation=0``, ``planner.ectg=none``). Raises
+    :class:`ScenarioError` naming the item that is not of that form."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        if not eq or not key.strip():
+            raise ScenarioError(f"{prog} expects KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"{prog} {item!r}: the value is not valid YAML") from exc
+    return out
+
+
 def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Read and validate a scenario YAML file; raise :class:`ScenarioError` naming the problem."""
     path = Path(path)

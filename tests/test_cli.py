@@ -148,3 +148,23 @@ def test_shipped_scenarios_load():
 
         sc = load_scenario(path)
         assert sc.n_uavs >= 1 and sc.n_targets >= 1
+
+
+def test_set_overrides_any_key_and_a_bad_one_exits_2(tmp_path, capsys):
+    scene = tiny_file(tmp_path)
+    out = tmp_path / "set"
+    argv = [str(scene), "--out", str(out), "--quiet", *TINY]
+    sets = ["--set", "uav.min_separation=40", "--set", "planner.beta=7", "--set", "steps=9"]
+    assert solve_main([*argv, *sets]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["scenario"]["uav"]["min_separation"] == 40.0
+    assert data["scenario"]["planner"]["beta"] == 7.0
+    assert data["scenario"]["steps"] == 2  # --steps wins over --set steps=9
+    assert data["metrics"]["recoverable_start"] is True  # the separation's summary is there
+    for bad, says in [
+        ("uav.min_separation", "--set expects KEY=VALUE"),
+        ("uav.min_separation=-3", "'uav.min_separation' must be in [0, 10000]"),
+        ("uav.wings=2", "'uav.wings' is not a known key"),
+    ]:
+        assert solve_main([*argv, "--set", bad]) == 2
+        assert says in capsys.readouterr().err

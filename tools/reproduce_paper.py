@@ -53,7 +53,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -73,7 +72,7 @@ from nbo_casadi.montecarlo import (  # noqa: E402
     summarize_cells,
 )
 from nbo_casadi.results import to_jsonable, write_json  # noqa: E402
-from nbo_casadi.scenario import SEARCHES, ScenarioError, load_scenario  # noqa: E402
+from nbo_casadi.scenario import SEARCHES, ScenarioError, load_scenario, parse_set  # noqa: E402
 
 SCENARIOS = ROOT / "scenarios"
 BETAS = (1, 50, 100)
@@ -483,12 +482,11 @@ def main(argv=None) -> int:
     common["planner.horizon"] = args.horizon or PAPER["H"]
     if args.search:
         common["planner.search"] = args.search
-    for item in args.set:
-        key, eq, text = item.partition("=")
-        if not eq or not key.strip():
-            print(f"reproduce_paper: error: --set expects KEY=VALUE, got {item!r}", file=sys.stderr)
-            return 2
-        common[key.strip()] = yaml.safe_load(text)
+    try:
+        common.update(parse_set(args.set))
+    except ScenarioError as exc:
+        print(f"reproduce_paper: error: {exc}", file=sys.stderr)
+        return 2
     n = run_counts(args.runs_scale, args.tradeoff_runs, args.sens_runs)
     try:
         base_steps = args.steps or load_scenario(SCENARIOS / "two_uav.yaml").steps
