@@ -46,12 +46,20 @@ def _solve_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def summary_table(metrics: dict) -> str:
-    """The run summary as an aligned two-column table."""
+def summary_table(metrics: dict, scenario=None) -> str:
+    """The run summary as an aligned two-column table (``scenario``: for the GOSPA / OSPA
+    order and cut-off in the label)."""
+    p = 2.0 if scenario is None else scenario.ospa_order
+    c = 100.0 if scenario is None else scenario.ospa_cutoff
     rows = [
         ("average target-location error [m^2]", f"{metrics['avg_location_error']:.3f}"),
         ("average communication cost", f"{metrics['avg_comm_cost']:.3f}"),
         ("mean target-to-nearest-UAV distance [m]", f"{metrics['avg_target_uav_distance']:.1f}"),
+        (
+            f"GOSPA / OSPA [m] (p = {p:g}, c = {c:g} m)",
+            f"{metrics['avg_gospa']:.3f} / {metrics['avg_ospa']:.3f}",
+        ),
+        ("mean position-covariance trace [m^2]", f"{metrics['avg_position_cov_trace']:.2f}"),
         ("messages sent", f"{metrics['messages_sent']}"),
         ("decisions made", f"{metrics['decisions']}"),
         ("NLP solves", f"{metrics['solves']}"),
@@ -181,7 +189,7 @@ def _solve_into(args, scenario, out: Path) -> int:
                 title=f"{scenario.name}: {result.policy}, beta = {scenario.beta:g}",
             )
     if not args.quiet:
-        print(summary_table(result.metrics))
+        print(summary_table(result.metrics, scenario))
         print(f"wrote {results_path} and {fig_path}")
     return EXIT_OK
 

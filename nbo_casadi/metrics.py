@@ -8,6 +8,11 @@
 - mean target-to-nearest-UAV distance: per step, the mean over targets of the horizontal
   distance from the target's true position to the nearest UAV; then the mean over the run's
   steps (how well the team covers the targets);
+- GOSPA and OSPA (order p, cut-off c: ``metrics.ospa_order`` 2, ``metrics.ospa_cutoff``
+  100 m) between each agent's estimated target positions and the true ones, per step the
+  mean over agents, then the mean over the run's steps (:func:`gospa`, :func:`ospa`);
+- mean position-covariance trace: per step, the mean over agents and targets of
+  Tr P[0:2, 0:2] of the agent's track [m^2], then the mean over the run's steps;
 - time per decision: wall time of one agent's plan (all comm candidates included);
 - minimum UAV distance: min over the run's steps and UAV pairs of the simulated distance
   |p_a - p_b| (``min_uav_distance``), and the same along the straight flight between steps
@@ -38,6 +43,85 @@ def nearest_uav_distance(truth: np.ndarray, uav_states: np.ndarray) -> float:
     return float(np.mean(np.min(np.hypot(d[..., 0], d[..., 1]), axis=1)))
 
 
+def assignment(cost: np.ndarray) -> np.ndarray:
+    """The column assigned to each row of a square cost matrix that minimises the total cost
+    (the Hungarian algorithm, O(n^3)): ``col[i]`` for row i."""
+    cost = np.asarray(cost, float)
+    n = len(cost)
+    u, v = np.zeros(n + 1), np.zeros(n + 1)
+    match = np.zeros(n + 1, int)  # match[j]: the row (1-based) assigned to column j
+    for i in range(1, n + 1):
+        match[0], j0 = i, 0
+        least, used = np.full(n + 1, np.inf), np.zeros(n + 1, bool)
+        way = np.zeros(n + 1, int)
+        while match[j0]:
+            used[j0] = True
+            i0, delta, j1 = match[j0], np.inf, 0
+            for j in range(1, n + 1):
+                if not used[j]:
+                    reduced = cost[i0 - 1, j - 1] - u[i0] - v[j]
+                    if reduced < least[j]:
+                        least[j], way[j] = reduced, j0
+                    if least[j] < delta:
+                        delta, j1 = least[j], j
+            for j in range(n + 1):
+                if used[j]:
+                    u[match[j]] += delta
+                    v[j] -= delta
+                else:
+                    least[j] -= delta
+            j0 = j1
+        while j0:
+            j1 = way[j0]
+            match[j0] = match[j1]
+            j0 = j1
+    col = np.zeros(n, int)
+    for j in range(1, n + 1):
+        col[match[j] - 1] = j - 1
+    return col
+
+
+def _cut_assignment(x: np.ndarray, y: np.ndarray, p: float, c: float) -> tuple[float, int, int]:
+    """(min over assignments of sum_i min(d(x_i, y_pi(i)), c)^p, m, n) for point sets x
+    (m, 2) and y (n, 2) ordered so that m <= n."""
+    x, y = np.asarray(x, float).reshape(-1, 2), np.asarray(y, float).reshape(-1, 2)
+    if len(x) > len(y):
+        x, y = y, x
+    m, n = len(x), len(y)
+    if m == 0:
+        return 0.0, m, n
+    d = np.minimum(np.linalg.norm(x[:, None] - y[None], axis=-1), c) ** p
+    square = np.vstack([d, np.zeros((n - m, n))])  # dummy rows for the unassigned y
+    col = assignment(square)
+    return float(d[np.arange(m), col[:m]].sum()), m, n
+
+
+def gospa(estimates: np.ndarray, truth: np.ndarray, p: float = 2.0, c: float = 100.0) -> float:
+    """GOSPA with alpha = 2 (Rahmathullah, Garcia-Fernandez, Svensson, 2017) between two
+    point sets: (min_pi sum_i min(d_i, c)^p + c^p / 2 (n - m))^(1/p), m <= n the sizes."""
+    total, m, n = _cut_assignment(estimates, truth, p, c)
+    return float((total + c**p / 2.0 * (n - m)) ** (1.0 / p))
+
+
+def ospa(estimates: np.ndarray, truth: np.ndarray, p: float = 2.0, c: float = 100.0) -> float:
+    """OSPA (Schuhmacher, Vo, Vo, 2008) between two point sets:
+    ((min_pi sum_i min(d_i, c)^p + c^p (n - m)) / n)^(1/p), m <= n; 0 for two empty sets."""
+    total, m, n = _cut_assignment(estimates, truth, p, c)
+    if n == 0:
+        return 0.0
+    return float(((total + c**p * (n - m)) / n) ** (1.0 / p))
+
+
+def track_metrics(truth: np.ndarray, means: np.ndarray, covs: np.ndarray, p: float, c: float):
+    """One step's (GOSPA, OSPA, position-covariance trace), each the mean over agents:
+    truth (M, 4), means (A, M, 4), covs (A, M, 4, 4)."""
+    pos = np.asarray(truth)[:, 0:2]
+    g = [gospa(est[:, 0:2], pos, p, c) for est in np.asarray(means)]
+    o = [ospa(est[:, 0:2], pos, p, c) for est in np.asarray(means)]
+    trace = np.asarray(covs)[..., 0, 0] + np.asarray(covs)[..., 1, 1]
+    return float(np.mean(g)), float(np.mean(o)), float(np.mean(trace))
+
+
 def summarize(step_log: Sequence[dict]) -> dict:
     """Run metrics from the per-step log written by :func:`nbo_casadi.simulation.run`."""
     errors = [s["location_error"] for s in step_log]
@@ -54,9 +138,17 @@ def summarize(step_log: Sequence[dict]) -> dict:
         for s in step_log
         if s.get("min_uav_distance_to_next") is not None
     ]
+
+    def mean_of(key):
+        values = [s[key] for s in step_log if s.get(key) is not None]
+        return float(np.mean(values)) if values else float("nan")
+
     return {
         "steps": len(step_log),
         "avg_location_error": float(np.mean(errors)) if errors else float("nan"),
+        "avg_gospa": mean_of("gospa"),
+        "avg_ospa": mean_of("ospa"),
+        "avg_position_cov_trace": mean_of("position_cov_trace"),
         "avg_comm_cost": float(np.mean(costs)) if costs else float("nan"),
         "avg_target_uav_distance": float(np.mean(coverage)) if coverage else float("nan"),
         "messages_sent": int(sent),

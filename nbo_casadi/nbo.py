@@ -701,6 +701,8 @@ def _model_only(scenario: Scenario) -> Scenario:
         target_states=(),
         policy="nbo",
         search="exhaustive",
+        ospa_order=2.0,
+        ospa_cutoff=100.0,
     )
 
 

@@ -116,6 +116,13 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         "h [m], (0, 1e5]: keeps the slant range > 0",
     ),
     "uav.min_separation": (float, 0.0, _within(0.0, 1e4), "s [m], [0, 1e4]: least UAV distance"),
+    "metrics.ospa_order": (float, 2.0, _within(1.0, 100.0), "p of GOSPA and OSPA, [1, 100]"),
+    "metrics.ospa_cutoff": (
+        float,
+        100.0,
+        _within(0.0, 1e6, lo_open=True),
+        "c [m] of GOSPA and OSPA, (0, 1e6]",
+    ),
     "sensor.range_std_frac": (float, 0.10, _within(1e-6, 10.0), "sigma_r / r, [1e-6, 10]"),
     "sensor.bearing_std": (
         float,
@@ -236,6 +243,8 @@ class Scenario:
     ectg: str = "none"
     ectg_weight: float = 0.1
     min_separation: float = 0.0  # s [m]: least distance of any two UAVs in a plan, 0 = off
+    ospa_order: float = 2.0  # p of the GOSPA / OSPA metrics (nbo_casadi.metrics)
+    ospa_cutoff: float = 100.0  # c [m] of the GOSPA / OSPA metrics
     source: str = field(default="<memory>", compare=False)
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, hash=False, repr=False)
 
@@ -503,6 +512,8 @@ def parse_scenario(
         ectg=r["planner.ectg"],
         ectg_weight=r["planner.ectg_weight"],
         min_separation=r["uav.min_separation"],
+        ospa_order=r["metrics.ospa_order"],
+        ospa_cutoff=r["metrics.ospa_cutoff"],
         source=source,
         raw=raw,
     )

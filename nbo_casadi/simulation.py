@@ -26,7 +26,7 @@ import numpy as np
 
 from . import backup
 from .kinematics import uav_step_clipped
-from .metrics import location_error, nearest_uav_distance, summarize
+from .metrics import location_error, nearest_uav_distance, summarize, track_metrics
 from .network import comm_graph, shortest_path
 from .parallel import plan_views
 from .policies import AgentView, Decision, Planner, make_planner
@@ -313,6 +313,19 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
             world.target_states, np.array([a.tracker.means for a in agents])
         ),
         "comm_cost": float(sum(m["path_cost"] for m in messages)),
+        **dict(
+            zip(
+                ("gospa", "ospa", "position_cov_trace"),
+                track_metrics(
+                    world.target_states,
+                    np.array([a.tracker.means for a in agents]),
+                    np.array([a.tracker.covariances for a in agents]),
+                    s.ospa_order,
+                    s.ospa_cutoff,
+                ),
+                strict=True,
+            )
+        ),
         "target_uav_distance": nearest_uav_distance(world.target_states, world.uav_states),
         "min_uav_distance": min_pair_distance(positions),
     }

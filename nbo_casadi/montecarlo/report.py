@@ -21,6 +21,9 @@ METRICS = {
     "avg_location_error": "average target-location error [m^2]",
     "avg_comm_cost": "average communication cost",
     "avg_target_uav_distance": "mean target-to-nearest-UAV distance [m]",
+    "avg_gospa": "GOSPA [m]",
+    "avg_ospa": "OSPA [m]",
+    "avg_position_cov_trace": "mean position-covariance trace [m^2]",
 }
 
 
@@ -93,6 +96,9 @@ def format_table(rows: Sequence[dict]) -> str:
         "comm med",
         "comm p90",
         "dist mean",
+        "gospa mean",
+        "ospa mean",
+        "cov tr mean",
         "min d [m]",
         "t/dec med [s]",
     ]
@@ -111,6 +117,9 @@ def format_table(rows: Sequence[dict]) -> str:
                 num(c["median"], 3),
                 num(c["p90"], 3),
                 num(r.get("avg_target_uav_distance", {}).get("mean"), 1),
+                num(r.get("avg_gospa", {}).get("mean"), 2),
+                num(r.get("avg_ospa", {}).get("mean"), 2),
+                num(r.get("avg_position_cov_trace", {}).get("mean"), 1),
                 num(r.get("min_uav_distance"), 1),
                 num(r["decision_time_median"], 3),
             ]
