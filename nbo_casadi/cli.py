@@ -39,6 +39,11 @@ def _solve_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="scenario override, dotted key and YAML value (repeatable; the flags above win)",
     )
+    ap.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write trajectory.gif (and trajectory.mp4 where ffmpeg is there)",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress bar and no table")
     ap.add_argument(
         "--force", action="store_true", help="overwrite another scenario's results in --out"
@@ -145,7 +150,7 @@ def solve_main(argv: list[str] | None = None) -> int:
 
 def _solve_into(args, scenario, out: Path) -> int:
     """The run of ``nbo-solve`` once the output folder is locked."""
-    from .plots import plot_trajectories
+    from .plots import plot_report, plot_trajectories
     from .results import StepLog, atomic_path, results_scenario_name, write_results
     from .simulation import SimulationError, run
 
@@ -182,16 +187,44 @@ def _solve_into(args, scenario, out: Path) -> int:
             return EXIT_ERROR
         write_results(result, results_path)
         fig_path = out / "trajectory.png"
+        title = f"{scenario.name}: {result.policy}, beta = {scenario.beta:g}"
         with atomic_path(fig_path, suffix=".png") as tmp:
-            plot_trajectories(
-                result.steps,
-                tmp,
-                title=f"{scenario.name}: {result.policy}, beta = {scenario.beta:g}",
-            )
+            plot_trajectories(result.steps, tmp, title=title)
+        report_path = out / "report.png"
+        with atomic_path(report_path, suffix=".png") as tmp:
+            plot_report(result.steps, tmp, title=title, min_separation=scenario.min_separation)
+        written = [results_path, fig_path, report_path]
+        if args.animate:
+            written += _animate(result.steps, out / "trajectory.gif", title, args.quiet)
     if not args.quiet:
         print(summary_table(result.metrics, scenario))
-        print(f"wrote {results_path} and {fig_path}")
+        print("wrote " + ", ".join(str(p) for p in written))
     return EXIT_OK
+
+
+def _animate(steps, path: Path, title: str, quiet: bool) -> list[Path]:
+    """trajectory.gif (and .mp4 with ffmpeg), written atomically, with a progress bar."""
+    from .plots import animate
+    from .results import atomic_path
+
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(steps), desc="animation", unit="frame")
+    try:
+        with atomic_path(path, suffix=".gif") as tmp:
+            made = animate(steps, tmp, title, None if bar is None else lambda i, n: bar.update(1))
+            extra = [p for p in made if p.suffix == ".mp4"]
+    finally:
+        if bar is not None:
+            bar.close()
+    out = [path]
+    for mp4 in extra:  # the mp4 lands beside the temporary gif: give it its final name
+        final = path.with_suffix(".mp4")
+        mp4.replace(final)
+        out.append(final)
+    return out
 
 
 def _mc_parser() -> argparse.ArgumentParser:

@@ -65,3 +65,166 @@ def plot_trajectories(
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return path
+
+
+def _per_agent(step_log: Sequence[dict]) -> dict[str, np.ndarray]:
+    """(K, A) series per agent from the log: squared location error (mean over targets),
+    position-covariance trace (mean over targets) and the comm cost of its messages."""
+    K, A = len(step_log), len(step_log[0]["tracks"])
+    error, trace, comm = np.zeros((K, A)), np.zeros((K, A)), np.zeros((K, A))
+    for k, s in enumerate(step_log):
+        truth = np.asarray(s["targets"])[:, 0:2]
+        for a, t in enumerate(s["tracks"]):
+            d = np.asarray(t["means"])[:, 0:2] - truth
+            error[k, a] = np.mean(np.sum(d * d, axis=-1))
+            covs = np.asarray(t.get("position_covs") or np.zeros((len(truth), 2, 2)))
+            trace[k, a] = np.mean(covs[:, 0, 0] + covs[:, 1, 1])
+        for m in s["messages"]:
+            comm[k, m["sender"]] += m["path_cost"]
+    return {"error": error, "trace": trace, "comm": comm}
+
+
+def _draw_messages(ax, step_log: Sequence[dict], colors, steps=None) -> None:
+    """Each message as a line from its sender to its receiver at the step it was sent
+    (dashed: not delivered)."""
+    for s in step_log if steps is None else [step_log[k] for k in steps]:
+        uavs = np.asarray(s["uavs"])
+        for m in s["messages"]:
+            a, b = uavs[m["sender"], 0:2], uavs[m["receiver"], 0:2]
+            ax.plot(
+                [a[0], b[0]],
+                [a[1], b[1]],
+                "-" if m["delivered"] else "--",
+                color=colors[m["sender"] % len(colors)],
+                lw=0.6,
+                alpha=0.45,
+            )
+
+
+def plot_report(
+    step_log: Sequence[dict], path: str | Path, title: str = "", min_separation: float = 0.0
+) -> Path:
+    """``report.png``: the trajectories with every message drawn from sender to receiver at
+    its step, and under them, per agent against time, the location error, the position-
+    covariance trace and the comm cost; steps closer than the separation in red."""
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig = plt.figure(figsize=(9.0, 11.0))
+    grid = fig.add_gridspec(4, 1, height_ratios=[3.2, 1, 1, 1])
+    ax = fig.add_subplot(grid[0])
+    _draw_messages(ax, step_log, colors)
+    plot_trajectories(step_log, path, title=title, ax=ax)
+    violated = [s["step"] for s in step_log if s.get("separation_violated")]
+    for s in step_log:
+        if s.get("separation_violated"):
+            uavs = np.asarray(s["uavs"])
+            ax.plot(uavs[:, 0], uavs[:, 1], "x", color="red", ms=7)
+    series = _per_agent(step_log)
+    steps = [s["step"] for s in step_log]
+    labels = {
+        "error": "location error [m^2]",
+        "trace": "position cov. trace [m^2]",
+        "comm": "comm cost",
+    }
+    axes = [fig.add_subplot(grid[i + 1]) for i in range(3)]
+    for axis, (key, label) in zip(axes, labels.items(), strict=True):
+        for a in range(series[key].shape[1]):
+            axis.plot(
+                steps,
+                series[key][:, a],
+                color=colors[a % len(colors)],
+                lw=1.0,
+                label=f"agent {a + 1}",
+            )
+        for k in violated:
+            axis.axvline(k, color="red", lw=0.8, alpha=0.6)
+        axis.set_ylabel(label, fontsize=8)
+        axis.grid(True, alpha=0.3)
+        if key != "comm":
+            axis.set_yscale("log")
+    axes[0].legend(loc="upper right", fontsize=7, ncol=max(1, series["error"].shape[1] // 4))
+    axes[-1].set_xlabel("step")
+    if violated:
+        axes[0].set_title(
+            f"{len(violated)} steps closer than the {min_separation:g} m separation (red)",
+            fontsize=8,
+            color="red",
+        )
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _ellipse(mean, cov, n_sigma: float = 2.0, points: int = 40) -> np.ndarray:
+    """(points, 2) outline of the n-sigma ellipse of a 2-D Gaussian."""
+    vals, vecs = np.linalg.eigh(np.asarray(cov, float))
+    t = np.linspace(0.0, 2 * np.pi, points)
+    circle = np.stack([np.cos(t), np.sin(t)])
+    return (vecs @ (n_sigma * np.sqrt(np.maximum(vals, 0.0))[:, None] * circle)).T + mean
+
+
+def animate(step_log: Sequence[dict], path: str | Path, title: str = "", progress=None) -> list:
+    """``trajectory.gif`` (matplotlib's Pillow writer), one frame per step: targets, UAVs
+    with their heading, each agent's 2-sigma ellipse of every target, the messages sent at
+    the step, each UAV's planned horizon as a faint line. Also an mp4 beside it when ffmpeg
+    is there. ``progress(done, total)`` is called per frame. Returns the files written."""
+    from matplotlib import animation
+
+    step_log = list(step_log)  # random access per frame
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    uavs = np.array([s["uavs"] for s in step_log])  # (K, N, 4)
+    targets = np.array([s["targets"] for s in step_log])  # (K, M, 4)
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    everything = np.concatenate([uavs[..., 0:2].reshape(-1, 2), targets[..., 0:2].reshape(-1, 2)])
+    lo, hi = everything.min(axis=0), everything.max(axis=0)
+    pad = 0.08 * max(hi - lo) + 30.0
+
+    def frame(k: int):
+        ax.clear()
+        s = step_log[k]
+        ax.plot(targets[: k + 1, :, 0], targets[: k + 1, :, 1], "-", color="0.6", lw=0.8)
+        ax.plot(targets[k, :, 0], targets[k, :, 1], "o", mfc="none", color="k", ms=6)
+        for a, t in enumerate(s["tracks"]):
+            c = colors[a % len(colors)]
+            for mean, cov in zip(t["means"], t.get("position_covs") or [], strict=False):
+                e = _ellipse(np.asarray(mean)[0:2], cov)
+                ax.plot(e[:, 0], e[:, 1], "-", color=c, lw=0.7, alpha=0.8)
+        for j in range(uavs.shape[1]):
+            c = colors[j % len(colors)]
+            x, y, th = uavs[k, j, 0], uavs[k, j, 1], uavs[k, j, 3]
+            ax.plot(uavs[: k + 1, j, 0], uavs[: k + 1, j, 1], "-", color=c, lw=1.0)
+            ax.quiver(
+                x,
+                y,
+                np.cos(th),
+                np.sin(th),
+                color=c,
+                angles="xy",
+                scale_units="dots",
+                scale=1 / 14,
+                width=0.005,
+                headwidth=4,
+            )
+            plan = next((d for d in s["decisions"] if d["agent"] == j), {}).get("planned_path")
+            if plan:
+                path_xy = np.vstack([[x, y], np.asarray(plan)])
+                ax.plot(path_xy[:, 0], path_xy[:, 1], ":", color=c, lw=1.0, alpha=0.5)
+        _draw_messages(ax, step_log, colors, steps=[k])
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"{title}  step {s['step']}".strip(), fontsize=9)
+        return []
+
+    anim = animation.FuncAnimation(fig, frame, frames=len(step_log), blit=False)
+    path = Path(path)
+    written = [path]
+    anim.save(path, writer=animation.PillowWriter(fps=4), progress_callback=progress)
+    if animation.writers.is_available("ffmpeg"):
+        mp4 = path.with_suffix(".mp4")
+        anim.save(mp4, writer=animation.FFMpegWriter(fps=4))
+        written.append(mp4)
+    plt.close(fig)
+    return written

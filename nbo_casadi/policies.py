@@ -69,6 +69,8 @@ class Decision:
     # the backup circle's instead of the plan's (None: the plan's)
     side: int | None = None
     backup: str | None = None
+    # the agent's own UAV's planned positions at nodes 1..H (H, 2), None without a plan
+    planned_path: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,8 @@ def decide(
             fallback = "backup circle"
     control = np.clip(control, [-sc.f_max, -sc.phi_max], [sc.f_max, sc.phi_max])
     out = Decision(np.asarray(control, float), message, result, memory, fallback)
+    if result.success:
+        out.planned_path = problem.states(result.x)[own_uav, :, 0:2]
     if guarded:
         proposal = propose(
             view.agent,

@@ -177,6 +177,7 @@ def decision_record(agent: int, d: Decision) -> dict:
         else [None if c is None else list(c) for c in plan.sequence],
         "message": None if d.message is None else list(d.message),
         "planned_min_distance": plan.min_distance,
+        "planned_path": None if d.planned_path is None else np.asarray(d.planned_path).tolist(),
         "separation_shortfall": shortfall,
         "separation_violated": shortfall is not None and shortfall > SEPARATION_TOL,
         **({} if d.side is None else {"side": d.side, "backup": d.backup}),
@@ -304,6 +305,7 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
             {
                 "means": a.tracker.means.tolist(),
                 "cov_traces": [float(np.trace(P)) for P in a.tracker.covariances],
+                "position_covs": [P[0:2, 0:2].tolist() for P in a.tracker.covariances],
             }
             for a in agents
         ],

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -168,3 +169,21 @@ def test_set_overrides_any_key_and_a_bad_one_exits_2(tmp_path, capsys):
     ]:
         assert solve_main([*argv, "--set", bad]) == 2
         assert says in capsys.readouterr().err
+
+
+def test_report_and_animation_of_a_5_step_run(tmp_path):
+    from PIL import Image
+
+    scene = tiny_file(tmp_path)
+    out = tmp_path / "pictures"
+    assert solve_main([str(scene), "--out", str(out), "--steps", "5", "--animate", "--quiet"]) == 0
+    assert (out / "report.png").stat().st_size > 20_000
+    with Image.open(out / "report.png") as im:
+        assert im.size[1] > im.size[0]  # the trajectories above three time panels
+    with Image.open(out / "trajectory.gif") as gif:
+        assert gif.n_frames == 5  # one frame per step
+    assert not list(out.glob(".trajectory.gif.*"))  # nothing temporary left behind
+    data = json.loads((out / "results.json").read_text())
+    d = data["steps"][0]["decisions"][0]
+    assert len(d["planned_path"]) == 2  # H = 2 planned positions of the agent's own UAV
+    assert np.shape(data["steps"][0]["tracks"][0]["position_covs"]) == (2, 2, 2)
