@@ -256,6 +256,11 @@ def _mc_parser() -> argparse.ArgumentParser:
     ap.add_argument("--plot", metavar="RESULTS", help="only draw the CDF plots of a results file")
     ap.add_argument("--no-plot", action="store_true", help="do not draw plots at the end")
     ap.add_argument(
+        "--baseline",
+        metavar="CELL",
+        help="cell the paired-difference plots subtract, run by run (default: the first)",
+    )
+    ap.add_argument(
         "--retry-failed", action="store_true", help="run again the runs recorded as failed"
     )
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -291,7 +296,11 @@ def mc_main(argv: list[str] | None = None) -> int:
         if not records:
             return bad(f"{args.plot}: no run records (missing or empty file)")
         out = Path(args.out) if args.out else Path(args.plot).parent
-        for path in plot_results(records, out):
+        try:
+            paths = plot_results(records, out, baseline=args.baseline)
+        except ValueError as exc:
+            return bad(str(exc))
+        for path in paths:
             print(f"wrote {path}")
         print(format_table(summarize_cells(records)))
         return EXIT_OK
@@ -375,7 +384,12 @@ def _run_study_locked(args, study, engine, bad) -> int:
         f"skipped (already done); results {study.results_path}, summary {md}"
     )
     if not args.no_plot:
-        for path in plot_results(outcome.records, study.out, [c.name for c in study.cells]):
+        order = [c.name for c in study.cells]
+        try:
+            paths = plot_results(outcome.records, study.out, order, baseline=args.baseline)
+        except ValueError as exc:
+            return bad(str(exc))
+        for path in paths:
             print(f"wrote {path}")
     if outcome.failed:
         print(f"nbo-mc: {outcome.failed} run(s) failed (status 'error')", file=sys.stderr)

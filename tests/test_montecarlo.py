@@ -365,3 +365,34 @@ def test_failed_runs_are_kept_and_rerun_only_with_retry_failed(tmp_path, monkeyp
     rows = summarize_cells(records)  # the retried runs count once, as their latest record
     assert sum(r["runs"] for r in rows) == len(study.tasks())
     assert sum(r["failed"] for r in rows) == 0
+
+
+def test_paired_differences_subtract_the_baseline_run_by_run(tmp_path, capsys):
+    from nbo_casadi.montecarlo import group_by_cell, paired_differences, plot_results
+
+    def rec(cell, index, err, status="ok"):
+        return {
+            "cell": cell,
+            "index": index,
+            "status": status,
+            "metrics": {"avg_location_error": err},
+        }
+
+    records = [
+        rec("greedy", 0, 10.0),
+        rec("greedy", 1, 20.0),
+        rec("greedy", 2, 30.0),
+        rec("nbo", 0, 4.0),
+        rec("nbo", 1, 5.0),
+        rec("nbo", 2, 0.0, status="error"),
+        rec("fixed", 2, 31.0),
+    ]
+    cells = group_by_cell(records)
+    diffs = paired_differences(cells, "avg_location_error", "greedy")
+    np.testing.assert_array_equal(diffs["nbo"], [-6.0, -15.0])  # run 2 failed: not paired
+    np.testing.assert_array_equal(diffs["fixed"], [1.0])
+    with pytest.raises(ValueError, match="baseline cell 'centralized'"):
+        paired_differences(cells, "avg_location_error", "centralized")
+    paths = plot_results(records, tmp_path, baseline="greedy")
+    assert (tmp_path / "paired_location_error.png") in paths
+    assert (tmp_path / "paired_location_error.png").stat().st_size > 10_000

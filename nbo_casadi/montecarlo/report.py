@@ -146,14 +146,69 @@ def plot_ecdf(ax, cells: Mapping[str, list[dict]], metric: str, labels=None) -> 
     ax.set_xlabel(METRICS.get(metric, metric))
     ax.set_ylabel("cumulative frequency")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # a metric no run has draws no curve
+        ax.legend(loc="lower right", fontsize=8)
+
+
+def paired_differences(
+    cells: Mapping[str, list[dict]], metric: str, baseline: str
+) -> dict[str, np.ndarray]:
+    """Per cell other than ``baseline``: the metric of run i minus the baseline's run i, over
+    the run indices both finished (the same seed: common random numbers)."""
+    if baseline not in cells:
+        raise ValueError(f"baseline cell {baseline!r} is not among {', '.join(cells)}")
+
+    def by_index(recs):
+        return {
+            r["index"]: r["metrics"].get(metric)
+            for r in recs
+            if r["status"] == "ok" and r["metrics"].get(metric) is not None
+        }
+
+    base = by_index(cells[baseline])
+    out = {}
+    for name, recs in cells.items():
+        if name == baseline:
+            continue
+        mine = by_index(recs)
+        common = sorted(set(mine) & set(base))
+        out[name] = np.array([mine[i] - base[i] for i in common], float)
+    return out
+
+
+def plot_paired(ax, cells: Mapping[str, list[dict]], metric: str, baseline: str) -> None:
+    """Each cell's paired differences against ``baseline`` (one dot per run, same seed), with
+    their mean +- SEM as a bar."""
+    diffs = paired_differences(cells, metric, baseline)
+    rng = np.random.default_rng(0)  # the dots' horizontal jitter, fixed
+    for n, d in enumerate(diffs.values()):
+        if not d.size:
+            continue
+        ax.plot(n + rng.uniform(-0.15, 0.15, d.size), d, ".", alpha=0.5, ms=4)
+        sem = d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else 0.0
+        ax.errorbar(n + 0.3, d.mean(), yerr=sem, fmt="o", color="k", capsize=3, ms=4)
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.set_xticks(
+        range(len(diffs)),
+        [f"{k} (n={v.size})" for k, v in diffs.items()],
+        rotation=20,
+        ha="right",
+        fontsize=7,
+    )
+    ax.set_ylabel(f"{METRICS.get(metric, metric)}\nminus {baseline}", fontsize=8)
+    ax.grid(True, alpha=0.3)
 
 
 def plot_results(
-    records: Iterable[dict], out: str | Path, order: Sequence[str] | None = None, title=""
+    records: Iterable[dict],
+    out: str | Path,
+    order: Sequence[str] | None = None,
+    title="",
+    baseline: str | None = None,
 ) -> list[Path]:
     """The paper's cumulative-frequency plots (Figs 4, 5): one PNG per metric, a curve per
-    cell."""
+    cell; with more than one cell also ``paired_<metric>.png``: each cell minus
+    ``baseline`` (default: the first cell) run by run, same seed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,6 +229,18 @@ def plot_results(
             fig.savefig(tmp, dpi=120)
         plt.close(fig)
         paths.append(path)
+    if len(cells) > 1:
+        base = baseline or next(iter(cells))
+        for metric in METRICS:
+            fig, ax = plt.subplots(figsize=(6.4, 4.8))
+            plot_paired(ax, cells, metric, base)
+            ax.set_title(title or f"paired against {base}", fontsize=9)
+            fig.tight_layout()
+            path = out / f"paired_{metric.removeprefix('avg_')}.png"
+            with atomic_path(path, suffix=".png") as tmp:
+                fig.savefig(tmp, dpi=120)
+            plt.close(fig)
+            paths.append(path)
     return paths
 
 
