@@ -21,6 +21,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -208,6 +209,33 @@ class RunResult:
         from .results import results_dict
 
         return results_dict(self)
+
+    def save(self, folder: str | Path) -> Path:
+        """Write ``results.json`` into ``folder`` (as ``nbo-solve`` does); returns its path."""
+        from .results import write_results
+
+        return write_results(self, Path(folder) / "results.json")
+
+    def _title(self) -> str:
+        return f"{self.scenario.name}: {self.policy}, beta = {self.scenario.beta:g}"
+
+    def plot_trajectories(self, path: str | Path) -> Path:
+        """``trajectory.png``: targets and UAV paths (:mod:`nbo_casadi.plots`)."""
+        from .plots import plot_trajectories
+
+        return plot_trajectories(self.steps, path, title=self._title())
+
+    def plot_report(self, path: str | Path) -> Path:
+        """``report.png``: paths with messages, error, covariance and comm per agent."""
+        from .plots import plot_report
+
+        return plot_report(self.steps, path, self._title(), self.scenario.min_separation)
+
+    def animate(self, path: str | Path) -> list[Path]:
+        """``trajectory.gif`` (and an mp4 beside it with ffmpeg), one frame per step."""
+        from .plots import animate
+
+        return animate(self.steps, path, self._title())
 
 
 @dataclass
