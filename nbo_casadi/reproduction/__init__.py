@@ -1,0 +1,154 @@
+"""The paper's section 6, reproduced (``nbo-reproduce``): its studies run as Monte Carlo
+cells through :mod:`nbo_casadi.montecarlo`, with statistics, verdicts, figures and a summary.
+
+The parts, one concept each:
+
+- :mod:`.paper` -- the paper's numbers: betas, run counts, horizon, scenes, objectives, the
+  overrides of each kind of cell;
+- :mod:`.plan` -- the cells the selected studies need and their run counts, the sensitivity
+  variants, the Monte Carlo study per scene, the records of a planned cell;
+- :mod:`.trajectories` -- the single runs the trajectory figures draw, cached;
+- :mod:`.stats` -- means, standard errors, ratios and paired comparisons of a cell's runs, the
+  rows per objective and the trade-off curves;
+- :mod:`.verdicts` -- the verdict on each claim of the paper, PASS/FAIL on each target, the
+  sensitivity table;
+- :mod:`.figures` -- the trajectory, cumulative-frequency and trade-off figures;
+- :mod:`.cost` -- the estimate of a full-size pass from the measured run times;
+- :mod:`.summary` -- ``summary.json`` and ``summary.md``;
+- :mod:`.cli` -- the command line, ``main(argv) -> int``.
+
+Every public name is re-exported here: ``from nbo_casadi.reproduction import main``.
+"""
+
+from .cli import main, parse_args
+from .cost import full_size_estimate
+from .figures import (
+    DPI,
+    SMALL_DPI,
+    cdf_figure,
+    objectives_figure,
+    paper_figures,
+    save,
+    tradeoff_figure,
+    trajectory_figure,
+    trajectory_figures,
+)
+from .paper import (
+    BETAS,
+    CENTRAL,
+    COMM,
+    DIST,
+    ERR,
+    FIXED,
+    GREEDY,
+    OBJECTIVES,
+    PAPER,
+    REFERENCES,
+    SCENARIOS,
+    SENS_BETAS,
+    STUDIES,
+    STUDY_NAMES,
+    TRADEOFF_BETAS,
+    nbo,
+)
+from .plan import (
+    Planned,
+    cell_key,
+    cell_records,
+    make_studies,
+    plan_cells,
+    run_counts,
+    scaled,
+    sensitivity_variants,
+)
+from .stats import (
+    CellRecords,
+    first,
+    mean,
+    objective_rows,
+    ok,
+    paired,
+    paired_fraction_lower,
+    ratio,
+    sem,
+    stats_row,
+    tradeoff_curve,
+    tradeoff_point,
+    values,
+)
+from .summary import summary_markdown, write_summary_files
+from .trajectories import run_trajectories, trajectory_specs
+from .verdicts import (
+    SENS_VERDICTS,
+    distance_within_2x,
+    fig9_tradeoff_target,
+    paper_claims,
+    pass_fail,
+    reproduction_targets,
+    sensitivity_table,
+    verdict,
+)
+
+__all__ = [
+    "BETAS",
+    "CENTRAL",
+    "COMM",
+    "CellRecords",
+    "DIST",
+    "DPI",
+    "ERR",
+    "FIXED",
+    "GREEDY",
+    "OBJECTIVES",
+    "PAPER",
+    "Planned",
+    "REFERENCES",
+    "SCENARIOS",
+    "SENS_BETAS",
+    "SENS_VERDICTS",
+    "SMALL_DPI",
+    "STUDIES",
+    "STUDY_NAMES",
+    "TRADEOFF_BETAS",
+    "cdf_figure",
+    "cell_key",
+    "cell_records",
+    "distance_within_2x",
+    "fig9_tradeoff_target",
+    "first",
+    "full_size_estimate",
+    "main",
+    "make_studies",
+    "mean",
+    "nbo",
+    "objective_rows",
+    "objectives_figure",
+    "ok",
+    "paired",
+    "paired_fraction_lower",
+    "paper_claims",
+    "paper_figures",
+    "parse_args",
+    "pass_fail",
+    "plan_cells",
+    "ratio",
+    "reproduction_targets",
+    "run_counts",
+    "run_trajectories",
+    "save",
+    "scaled",
+    "sem",
+    "sensitivity_table",
+    "sensitivity_variants",
+    "stats_row",
+    "summary_markdown",
+    "tradeoff_curve",
+    "tradeoff_figure",
+    "tradeoff_point",
+    "trajectory_figure",
+    "trajectory_figures",
+    "trajectory_specs",
+    "values",
+    "verdict",
+    "write_summary_files",
+]
