@@ -242,17 +242,12 @@ def test_results_of_another_study_or_a_damaged_middle_line_are_refused(tmp_path,
 
 
 def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_path):
-    import importlib.util
+    from nbo_casadi.reproduction import SENS_VERDICTS, TRADEOFF_BETAS, main
 
-    spec = importlib.util.spec_from_file_location(
-        "reproduce_paper", ROOT / "tools" / "reproduce_paper.py"
-    )
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
     out, small = tmp_path / "paper", tmp_path / "figures"
     argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "2", "--horizon", "2"]
     argv += ["--workers", "1", "--quiet"]
-    assert tool.main([*argv, "--figures", str(small)]) == 0
+    assert main([*argv, "--figures", str(small)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     for name in summary["figures"].values():
         assert (out / name).stat().st_size > 0
@@ -278,7 +273,7 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
     assert all(r["runs"] == 2 and r["distance"] > 0 for r in rows)
     for scene in ("two_uav", "three_uav"):
         curve = summary["tradeoff"][scene]
-        assert [p["beta"] for p in curve["nbo"]] == list(tool.TRADEOFF_BETAS)
+        assert [p["beta"] for p in curve["nbo"]] == list(TRADEOFF_BETAS)
         assert set(curve["references"]) == {"greedy", "fixed", "centralized"}
     sens = summary["sensitivity"]["rows"]
     assert [r["variant"] for r in sens] == [
@@ -289,7 +284,7 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
         "far_start",
         "steps",
     ]
-    assert all(set(r["verdicts"]) == set(tool.SENS_VERDICTS) for r in sens)
+    assert all(set(r["verdicts"]) == set(SENS_VERDICTS) for r in sens)
     text = (out / "summary.md").read_text()
     assert "reduced-size pass" in text and "which verdicts move" in text
     assert summary["config"]["paper_size"] is False
@@ -298,41 +293,36 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
         assert all(r["runs"] == 2 and r["failed"] == 0 for r in rows)
     assert "policy=greedy,steps=4" in {r["cell"] for r in summary["cells"]["paper_two_uav"]}
     # a second pass reuses everything
-    assert tool.main(argv) == 0
+    assert main(argv) == 0
     again = json.loads((out / "summary.json").read_text())
     assert sum(again["runs_computed"].values()) == 0
     assert again["claims"] == summary["claims"] and again["targets"] == summary["targets"]
     # a subset: its cells are the same cells, so nothing is run again
-    assert tool.main([*argv, "--only", "tradeoff"]) == 0
+    assert main([*argv, "--only", "tradeoff"]) == 0
     part = json.loads((out / "summary.json").read_text())
     assert sum(part["runs_computed"].values()) == 0
     assert set(part["figures"]) == {"tradeoff_two_uav", "tradeoff_three_uav"}
     assert part["claims"] == [] and [t["target"][:5] for t in part["targets"]] == ["Fig 9"]
-    assert tool.main([*argv, "--only", "paper,nonsense"]) == 2
-    assert tool.main([*argv, "--only", "tradeoff", "--tradeoff-runs", "1"]) == 2
+    assert main([*argv, "--only", "paper,nonsense"]) == 2
+    assert main([*argv, "--only", "tradeoff", "--tradeoff-runs", "1"]) == 2
 
 
 def test_reproduce_paper_run_counts_scale_the_papers_and_take_ours_outright():
-    import importlib.util
+    from nbo_casadi.reproduction import PAPER, cell_key, nbo, plan_cells, run_counts
 
-    spec = importlib.util.spec_from_file_location(
-        "reproduce_paper", ROOT / "tools" / "reproduce_paper.py"
-    )
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    n = tool.run_counts(0.5, 7, None)
+    n = run_counts(0.5, 7, None)
     assert (n["runs_beta"], n["runs_greedy"], n["runs_tradeoff"], n["runs_sens"]) == (
         25,
         100,
         7,
         10,
     )
-    plan = tool.plan_cells(("paper", "tradeoff"), n, 40)
+    plan = plan_cells(("paper", "tradeoff"), n, 40)
     two = plan["two_uav"]
-    assert two[tool._key(tool.nbo(0))].runs == 7  # a trade-off-only point
-    assert two[tool._key(tool.nbo(50))].runs == 25  # shared with the paper study: the larger
-    assert two[tool._key(tool.nbo(1))].runs == 100  # Fig 8's 200 x 0.5
-    assert two[tool._key(tool.nbo(0))].full_runs == tool.PAPER["runs_tradeoff"]
+    assert two[cell_key(nbo(0))].runs == 7  # a trade-off-only point
+    assert two[cell_key(nbo(50))].runs == 25  # shared with the paper study: the larger
+    assert two[cell_key(nbo(1))].runs == 100  # Fig 8's 200 x 0.5
+    assert two[cell_key(nbo(0))].full_runs == PAPER["runs_tradeoff"]
 
 
 def test_failed_runs_are_kept_and_rerun_only_with_retry_failed(tmp_path, monkeypatch):
