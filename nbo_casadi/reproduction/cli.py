@@ -39,7 +39,8 @@ the shipped objective (docs/model.md, 9: the truncated sum plus the ECTG) is hel
 objectives; the trade-off curves; the sensitivity table; wall times and an estimate of a
 full-size pass.
 
-Exit codes: 0 success, 2 bad input (flags, scenario overrides, the studies' output folders).
+Exit codes: 0 success, 2 bad input (flags, ``--set`` overrides, the cells they make, the
+engine's options), each with a line ``nbo-reproduce: error: ...`` on stderr.
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ from .verdicts import (
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The flags (``argv``; None: ``sys.argv[1:]``)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/paper", help="output folder (default: out/paper)")
     ap.add_argument("--runs-scale", type=float, default=1.0, help="fraction of the paper's runs")
@@ -255,7 +257,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.quiet:
         print(markdown.read_text())
     return EXIT_OK
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -33,6 +33,7 @@ def verdict(ok_parts: list[bool]) -> str:
 
 
 def pass_fail(passed: bool) -> str:
+    """'PASS' or 'FAIL'."""
     return "PASS" if passed else "FAIL"
 
 
