@@ -46,6 +46,7 @@ def __getattr__(name: str):
 def __dir__() -> list[str]:
     return sorted([*globals(), *_PUBLIC])
 
+
 __all__ = [
     "POLICIES",
     "RunResult",

@@ -15,6 +15,22 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _headings(ax, x, y, theta, color, length: float, width: float) -> None:
+    """Arrows along the headings ``theta`` at (x, y), ``length`` dots long."""
+    ax.quiver(
+        x,
+        y,
+        np.cos(theta),
+        np.sin(theta),
+        color=color,
+        angles="xy",
+        scale_units="dots",
+        scale=1 / length,
+        width=width,
+        headwidth=4,
+    )
+
+
 def plot_trajectories(
     step_log: Sequence[dict], path: str | Path, title: str = "", arrow_every: int = 3, ax=None
 ) -> Path:
@@ -40,18 +56,7 @@ def plot_trajectories(
         x, y, th = uavs[:, j, 0], uavs[:, j, 1], uavs[:, j, 3]
         ax.plot(x, y, "-", color=c, lw=1.2, label=f"UAV {j + 1}")
         idx = np.arange(0, len(x), max(arrow_every, 1))
-        ax.quiver(
-            x[idx],
-            y[idx],
-            np.cos(th[idx]),
-            np.sin(th[idx]),
-            color=c,
-            angles="xy",
-            scale_units="dots",
-            scale=1 / 12,
-            width=0.004,
-            headwidth=4,
-        )
+        _headings(ax, x[idx], y[idx], th[idx], c, length=12, width=0.004)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -194,18 +199,7 @@ def animate(step_log: Sequence[dict], path: str | Path, title: str = "", progres
             c = colors[j % len(colors)]
             x, y, th = uavs[k, j, 0], uavs[k, j, 1], uavs[k, j, 3]
             ax.plot(uavs[: k + 1, j, 0], uavs[: k + 1, j, 1], "-", color=c, lw=1.0)
-            ax.quiver(
-                x,
-                y,
-                np.cos(th),
-                np.sin(th),
-                color=c,
-                angles="xy",
-                scale_units="dots",
-                scale=1 / 14,
-                width=0.005,
-                headwidth=4,
-            )
+            _headings(ax, x, y, th, c, length=14, width=0.005)
             plan = next((d for d in s["decisions"] if d["agent"] == j), {}).get("planned_path")
             if plan:
                 path_xy = np.vstack([[x, y], np.asarray(plan)])

@@ -223,25 +223,26 @@ def plot_results(
         plot_ecdf(ax, cells, metric)
         if title:
             ax.set_title(title)
-        fig.tight_layout()
-        path = out / f"ecdf_{metric.removeprefix('avg_')}.png"
-        with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=120)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, out / f"ecdf_{metric.removeprefix('avg_')}.png"))
     if len(cells) > 1:
         base = baseline or next(iter(cells))
         for metric in METRICS:
             fig, ax = plt.subplots(figsize=(6.4, 4.8))
             plot_paired(ax, cells, metric, base)
             ax.set_title(title or f"paired against {base}", fontsize=9)
-            fig.tight_layout()
-            path = out / f"paired_{metric.removeprefix('avg_')}.png"
-            with atomic_path(path, suffix=".png") as tmp:
-                fig.savefig(tmp, dpi=120)
-            plt.close(fig)
-            paths.append(path)
+            paths.append(_save(fig, out / f"paired_{metric.removeprefix('avg_')}.png"))
     return paths
+
+
+def _save(fig, path: Path) -> Path:
+    """Lay out, write atomically at 120 dpi and close a figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def write_summary(study: Study, outcome: StudyOutcome) -> tuple[Path, Path, str]:
