@@ -28,9 +28,10 @@ its own disk), and flying their backups would keep it forever. Every step:
    keeps D_i itself.
 2. The proposals are broadcast; every agent runs the same deterministic rule on them
    (:func:`accepted`): in the step's priority order (agent k mod N first) each agent's
-   final disk is settled in turn: its proposal (with either side) if that disk is certified
-   against the final disk of every certified partner settled before it and the committed
-   disk of every partner after it; otherwise that agent flies its backup.
+   final disk is settled in turn: its proposal, or else a control between it and its
+   backup, with either side, whose disk is certified against the final disk of every
+   certified partner settled before it and the committed disk of every partner after it;
+   otherwise that agent flies its backup.
 
 Every certified pair then ends the step certified: of the two, the one settled later was
 checked against the other's final disk, or is its backup, which keeps its committed disk,
@@ -197,37 +198,47 @@ def priority(n_uavs: int, step: int) -> list[int]:
     return [(step + i) % n_uavs for i in range(n_uavs)]
 
 
+BLENDS = (1.0, 0.75, 0.5, 0.25)  # step 2's candidates: backup + t (proposal - backup)
+
+
 def accepted(
     agent: int, proposals: list[Proposal], states: np.ndarray, sides: np.ndarray, scenario, step
-) -> tuple[bool, int, str | None]:
-    """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (kept,
-    side, why not). In the step's :func:`priority` order each agent's final disk is settled
-    in turn: its proposed control with its proposed side, else with the other side, the
-    first whose disk is certified against the final disk of every certified partner settled
-    before it and the committed disk of every one after it; else its backup (its committed
-    disk). Every agent computes the same answers, from the same broadcast data."""
+) -> tuple[np.ndarray, int, float, str | None]:
+    """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (control,
+    side, t, why). In the step's :func:`priority` order each agent's final disk is settled
+    in turn, from the candidates u_t = b + t (u - b) between its proposal u (t = 1) and its
+    backup b, for t in BLENDS and either side: the first whose disk is certified against
+    the final disk of every certified partner settled before it and the committed disk of
+    every one after it; else its backup (t = 0, its committed disk; ``why`` says which
+    partner's disk was in the way). Every agent computes the same answers, from the same
+    broadcast data."""
     sc = scenario
     states = np.asarray(states, float)
     pairs = certified(states, sides, sc)
     final = [backup_disk(x, side, sc) for x, side in zip(states, sides, strict=True)]
     for i in priority(len(states), step):
-        prop = proposals[i]
-        outcome = (True, int(sides[i]), None)
+        prop, own = proposals[i], int(sides[i])
+        base = backup_control(own, sc)
+        outcome = (base, own, 0.0, prop.reason)
         if not prop.backup:
-            nxt = uav_step_clipped(states[i], prop.control, sc.T, sc.g, sc.v_min, sc.v_max)
             partners = [j for j in range(len(states)) if j != i and pairs[i, j]]
             clash = None
-            for side in (prop.side, -prop.side):
-                disk = backup_disk(nxt, side, sc)
-                clash = next(
-                    (j for j in partners if disk_margin(disk, final[j], sc.min_separation) < 0),
-                    None,
-                )
+            for t in BLENDS:
+                control = base + t * (np.asarray(prop.control, float) - base)
+                nxt = uav_step_clipped(states[i], control, sc.T, sc.g, sc.v_min, sc.v_max)
+                for side in (prop.side, -prop.side):
+                    disk = backup_disk(nxt, side, sc)
+                    clash = next(
+                        (j for j in partners if disk_margin(disk, final[j], sc.min_separation) < 0),
+                        None,
+                    )
+                    if clash is None:
+                        final[i], outcome = disk, (control, side, t, None)
+                        break
                 if clash is None:
-                    final[i], outcome = disk, (True, side, None)
                     break
             if clash is not None:
-                outcome = (False, int(sides[i]), f"its new disk conflicts with agent {clash}'s")
+                outcome = (base, own, 0.0, f"its new disk conflicts with agent {clash}'s")
         if i == agent:
             return outcome
     raise ValueError(f"agent {agent} is not among the {len(states)} proposals")

@@ -69,6 +69,9 @@ class Decision:
     # the backup circle's instead of the plan's (None: the plan's)
     side: int | None = None
     backup: str | None = None
+    # the share t of the plan's control flown: control = backup + t (plan - backup); 1 the
+    # plan's, 0 the backup's (nbo_casadi.backup.accepted)
+    blend: float | None = None
     # the agent's own UAV's planned positions at nodes 1..H (H, 2), None without a plan
     planned_path: np.ndarray | None = None
 
@@ -137,6 +140,7 @@ def decide(
             None if result.success else "no solve succeeded",
         )
         out.control, out.side, out.backup = proposal.control, proposal.side, proposal.reason
+        out.blend = 0.0 if proposal.backup else 1.0
     return out
 
 

@@ -181,7 +181,7 @@ def decision_record(agent: int, d: Decision) -> dict:
         "planned_path": None if d.planned_path is None else np.asarray(d.planned_path).tolist(),
         "separation_shortfall": shortfall,
         "separation_violated": shortfall is not None and shortfall > SEPARATION_TOL,
-        **({} if d.side is None else {"side": d.side, "backup": d.backup}),
+        **({} if d.side is None else {"side": d.side, "blend": d.blend, "backup": d.backup}),
     }
 
 
@@ -406,13 +406,10 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
         for i, d in enumerate(decisions)
     ]
     for i, d in enumerate(decisions):
-        kept, side, why = backup.accepted(
+        control, side, t, why = backup.accepted(
             i, proposals, world.uav_states, world.backup_sides, s, state.step
         )
-        if kept:
-            d.side = side
-        else:
-            d.control, d.side, d.backup = backup.backup_control(side, s), side, why
+        d.control, d.side, d.blend, d.backup = control, side, t, why
 
 
 def plan_all(state: RunState) -> list[Decision]:

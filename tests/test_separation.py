@@ -189,10 +189,11 @@ def test_initial_sides_turn_the_disks_apart(two_uav):
 
 
 # ----- the protocol ----------------------------------------------------------------------------
-def test_a_clash_of_new_disks_is_settled_by_priority_and_the_loser_flies_its_backup(two_uav):
+def test_a_clash_of_new_disks_is_settled_by_priority_blend_or_backup(two_uav):
     """Two proposals each fine against the other's committed disk but not against each
-    other's new one: the agent first in the step's order keeps its own, the other flies its
-    backup, and every agent computes the same answer from the broadcast proposals."""
+    other's new one: the agent first in the step's order keeps its own, the other flies a
+    blend toward its backup or the backup itself, and every agent computes the same answer
+    from the broadcast proposals."""
     sc = replace(two_uav, **{"uav.min_separation": S})
     # 120 m apart heading at each other, 40 m offset, disks on their outer sides
     states = np.array([[-60.0, 0.0, 20.0, 0.0], [60.0, 40.0, 20.0, np.pi]])
@@ -204,23 +205,39 @@ def test_a_clash_of_new_disks_is_settled_by_priority_and_the_loser_flies_its_bac
     nxt = [uav_step_clipped(states[i], controls[i], sc.T, sc.g, sc.v_min, sc.v_max) for i in (0, 1)]
     new = [backup.backup_disk(nxt[i], props[i].side, sc) for i in range(2)]
     assert backup.disk_margin(new[0], new[1], S) < -40.0  # the new disks clash
+    answers = {
+        step: {i: backup.accepted(i, props, states, sides, sc, step) for i in range(2)}
+        for step in (0, 1)
+    }
+    for step, first in ((0, 0), (1, 1)):
+        assert backup.priority(2, step)[0] == first
+        control, side, t, why = answers[step][first]  # settled first: its own proposal
+        np.testing.assert_array_equal(control, controls[first])
+        assert (side, t, why) == (props[first].side, 1.0, None)
+    # step 0: agent 1 flies three quarters of its proposal, between it and its backup
+    control, side, t, why = answers[0][1]
+    assert t == 0.75 and why is None
+    b1 = backup.backup_control(sides[1], sc)
+    np.testing.assert_allclose(control, b1 + 0.75 * (controls[1] - b1))
+    # step 1: no blend of agent 0's clears agent 1's new disk: it flies its backup
+    control, side, t, why = answers[1][0]
+    assert t == 0.0 and side == sides[0] and "agent 1" in why
+    np.testing.assert_array_equal(control, backup.backup_control(sides[0], sc))
+    # and the settled disks of each step are s apart
     for step in (0, 1):
-        first, second = backup.priority(2, step)
-        answers = {i: backup.accepted(i, props, states, sides, sc, step) for i in range(2)}
-        assert answers[first] == (True, props[first].side, None)
-        kept, side, why = answers[second]
-        assert not kept and side == sides[second] and f"agent {first}" in why
-        # the loser's backup keeps its committed disk, which the winner was checked against
-        loser = backup.backup_disk(states[second], sides[second], sc)
-        assert backup.disk_margin(new[first], loser, S) >= 0.0
-        # with the other side its new disk would clash too: the rule tried it
-        flipped = backup.backup_disk(nxt[second], -props[second].side, sc)
-        assert backup.disk_margin(flipped, new[first], S) < 0.0
+        disks = []
+        for i in range(2):
+            control, side, _, _ = answers[step][i]
+            nxt = uav_step_clipped(states[i], control, sc.T, sc.g, sc.v_min, sc.v_max)
+            disks.append(backup.backup_disk(nxt, side, sc))
+        assert backup.disk_margin(disks[0], disks[1], S) >= 0.0
     # a backup proposal is always kept, and keeps the committed disk
     bk = backup.propose(1, controls[1], states, sides, sc, backup_reason="test")
     assert bk.backup and bk.side == -1 and bk.reason == "test"
     np.testing.assert_array_equal(bk.control, backup.backup_control(-1, sc))
-    assert backup.accepted(1, [props[0], bk], states, sides, sc, 0) == (True, -1, None)
+    control, side, t, why = backup.accepted(1, [props[0], bk], states, sides, sc, 0)
+    assert (side, t, why) == (-1, 0.0, "test")
+    np.testing.assert_array_equal(control, bk.control)
 
 
 def test_a_proposal_that_cannot_be_certified_becomes_the_backup(two_uav):
