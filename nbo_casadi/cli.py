@@ -85,6 +85,7 @@ def summary_table(metrics: dict, scenario=None) -> str:
             ("start recoverable (separation guaranteed)", str(metrics["recoverable_start"])),
             ("steps with an uncertified UAV pair", f"{metrics['uncertified_steps']}"),
             ("decisions that flew the backup circle", f"{metrics['backup_decisions']}"),
+            ("decisions that flew a blend toward it", f"{metrics['blended_decisions']}"),
         ]
     width = max(len(r[0]) for r in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)

@@ -21,7 +21,8 @@
   and the decisions whose chosen plan fell short of it (``planned_separation_violations``);
   whether the start was recoverable (``recoverable_start``: every pair certified, docs/model.md,
   11; None with no separation), the steps with an uncertified pair (``uncertified_steps``) and
-  the decisions that flew their backup circle instead of the plan (``backup_decisions``).
+  the decisions that flew their backup circle instead of the plan (``backup_decisions``) or
+  a blend between the two (``blended_decisions``).
 """
 
 from __future__ import annotations
@@ -170,6 +171,9 @@ def summarize(step_log: Sequence[dict]) -> dict:
         "uncertified_steps": sum(bool(s.get("uncertified_pairs")) for s in step_log),
         "backup_decisions": sum(
             d.get("backup") is not None for s in step_log for d in s["decisions"]
+        ),
+        "blended_decisions": sum(
+            0.0 < (d.get("blend") or 1.0) < 1.0 for s in step_log for d in s["decisions"]
         ),
     }
 

@@ -157,6 +157,7 @@ def run_scene(args: tuple) -> dict:
         "violations": m["separation_violations"],
         "uncertified_steps": sum(bool(s.get("uncertified_pairs")) for s in steps_log),
         "backups": sum(d.get("backup") is not None for s in steps_log for d in s["decisions"]),
+        "blends": m["blended_decisions"],
         "decisions": m["decisions"],
         "error": error,
         "seconds": time.perf_counter() - t,
@@ -178,6 +179,8 @@ def summarize(rows: list[dict], s: float) -> dict:
                 "least_distance": min(r["min_distance"] for r in sel),
                 "least_distance_over_s": min(r["min_distance"] for r in sel) / s,
                 "backup_share": sum(r["backups"] for r in sel)
+                / max(1, sum(r["decisions"] for r in sel)),
+                "blend_share": sum(r.get("blends", 0) for r in sel)
                 / max(1, sum(r["decisions"] for r in sel)),
                 "errors": sum(r["error"] is not None for r in sel),
             }
