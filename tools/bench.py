@@ -578,13 +578,14 @@ def report(res: dict) -> str:
                 v["scenes_violated"],
                 f"{v['least_distance']:.2f}",
                 f"{100 * v['backup_share']:.1f}",
+                f"{100 * v.get('blend_share', 0.0):.1f}",
             ]
             for k, v in st["summary"].items()
         ]
         out += [
             f"\nseparation stress set: {st['scenes']} scenes, {st['steps']} steps "
             f"({st['wall_s']:.0f} s wall)",
-            table(rows, ["policy/start", "scenes", "violated", "least m", "backup %"]),
+            table(rows, ["policy/start", "scenes", "violated", "least m", "backup %", "blend %"]),
         ]
     if "run" in res:
         rows = [

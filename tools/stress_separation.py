@@ -220,11 +220,15 @@ def main(argv=None) -> int:
         f"\n{len(scenes)} scenes x {len(a.policies)} policies, {a.steps} steps, H = "
         f"{a.horizon}, s = {s:g} m, {wall:.0f} s wall"
     )
-    print(f"{'policy/start':32} {'scenes':>6} {'violated':>8} {'least m':>8} {'backup %':>8}")
+    print(
+        f"{'policy/start':32} {'scenes':>6} {'violated':>8} {'least m':>8} {'backup %':>8} "
+        f"{'blend %':>8}"
+    )
     for key, v in summary.items():
         print(
             f"{key:32} {v['scenes']:6d} {v['scenes_violated']:8d} "
-            f"{v['least_distance']:8.2f} {100 * v['backup_share']:8.1f}"
+            f"{v['least_distance']:8.2f} {100 * v['backup_share']:8.1f} "
+            f"{100 * v['blend_share']:8.1f}"
         )
     if a.json:
         a.json.write_text(
