@@ -82,7 +82,15 @@ def study(
     it (and resumed the same way). Returns the per-cell summary rows
     (:func:`nbo_casadi.montecarlo.summarize_cells`); ``plots`` also draws the ECDFs and the
     paired differences against the first cell."""
-    from .montecarlo import Engine, expand_grid, make_study, plot_results, run_study, write_summary
+    from .montecarlo import (
+        Engine,
+        expand_grid,
+        make_study,
+        plot_results,
+        run_study,
+        summarize_cells,
+        write_summary,
+    )
 
     out = Path(out)
     if isinstance(scene, (str, Path)):
@@ -99,8 +107,6 @@ def study(
     write_summary(built, outcome)
     if plots:
         plot_results(outcome.records, built.out, [c.name for c in built.cells])
-    from .montecarlo import summarize_cells
-
     return summarize_cells(outcome.records, [c.name for c in built.cells])
 
 

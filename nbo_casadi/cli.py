@@ -151,7 +151,6 @@ def solve_main(argv: list[str] | None = None) -> int:
 
 def _solve_into(args, scenario, out: Path) -> int:
     """The run of ``nbo-solve`` once the output folder is locked."""
-    from .plots import plot_report, plot_trajectories
     from .results import StepLog, atomic_path, results_scenario_name, write_results
     from .simulation import SimulationError, run
 
@@ -188,15 +187,14 @@ def _solve_into(args, scenario, out: Path) -> int:
             return EXIT_ERROR
         write_results(result, results_path)
         fig_path = out / "trajectory.png"
-        title = f"{scenario.name}: {result.policy}, beta = {scenario.beta:g}"
         with atomic_path(fig_path, suffix=".png") as tmp:
-            plot_trajectories(result.steps, tmp, title=title)
+            result.plot_trajectories(tmp)
         report_path = out / "report.png"
         with atomic_path(report_path, suffix=".png") as tmp:
-            plot_report(result.steps, tmp, title=title, min_separation=scenario.min_separation)
+            result.plot_report(tmp)
         written = [results_path, fig_path, report_path]
         if args.animate:
-            written += _animate(result.steps, out / "trajectory.gif", title, args.quiet)
+            written += _animate(result.steps, out / "trajectory.gif", result.title, args.quiet)
     if not args.quiet:
         print(summary_table(result.metrics, scenario))
         print("wrote " + ", ".join(str(p) for p in written))

@@ -97,28 +97,33 @@ def _cut_assignment(x: np.ndarray, y: np.ndarray, p: float, c: float) -> tuple[f
     return float(d[np.arange(m), col[:m]].sum()), m, n
 
 
+def _gospa(total: float, m: int, n: int, p: float, c: float) -> float:
+    return float((total + c**p / 2.0 * (n - m)) ** (1.0 / p))
+
+
+def _ospa(total: float, m: int, n: int, p: float, c: float) -> float:
+    return 0.0 if n == 0 else float(((total + c**p * (n - m)) / n) ** (1.0 / p))
+
+
 def gospa(estimates: np.ndarray, truth: np.ndarray, p: float = 2.0, c: float = 100.0) -> float:
     """GOSPA with alpha = 2 (Rahmathullah, Garcia-Fernandez, Svensson, 2017) between two
     point sets: (min_pi sum_i min(d_i, c)^p + c^p / 2 (n - m))^(1/p), m <= n the sizes."""
-    total, m, n = _cut_assignment(estimates, truth, p, c)
-    return float((total + c**p / 2.0 * (n - m)) ** (1.0 / p))
+    return _gospa(*_cut_assignment(estimates, truth, p, c), p, c)
 
 
 def ospa(estimates: np.ndarray, truth: np.ndarray, p: float = 2.0, c: float = 100.0) -> float:
     """OSPA (Schuhmacher, Vo, Vo, 2008) between two point sets:
     ((min_pi sum_i min(d_i, c)^p + c^p (n - m)) / n)^(1/p), m <= n; 0 for two empty sets."""
-    total, m, n = _cut_assignment(estimates, truth, p, c)
-    if n == 0:
-        return 0.0
-    return float(((total + c**p * (n - m)) / n) ** (1.0 / p))
+    return _ospa(*_cut_assignment(estimates, truth, p, c), p, c)
 
 
 def track_metrics(truth: np.ndarray, means: np.ndarray, covs: np.ndarray, p: float, c: float):
     """One step's (GOSPA, OSPA, position-covariance trace), each the mean over agents:
-    truth (M, 4), means (A, M, 4), covs (A, M, 4, 4)."""
+    truth (M, 4), means (A, M, 4), covs (A, M, 4, 4). One assignment per agent serves both."""
     pos = np.asarray(truth)[:, 0:2]
-    g = [gospa(est[:, 0:2], pos, p, c) for est in np.asarray(means)]
-    o = [ospa(est[:, 0:2], pos, p, c) for est in np.asarray(means)]
+    cuts = [_cut_assignment(est[:, 0:2], pos, p, c) for est in np.asarray(means)]
+    g = [_gospa(*cut, p, c) for cut in cuts]
+    o = [_ospa(*cut, p, c) for cut in cuts]
     trace = np.asarray(covs)[..., 0, 0] + np.asarray(covs)[..., 1, 1]
     return float(np.mean(g)), float(np.mean(o)), float(np.mean(trace))
 

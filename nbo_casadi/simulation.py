@@ -216,26 +216,28 @@ class RunResult:
 
         return write_results(self, Path(folder) / "results.json")
 
-    def _title(self) -> str:
+    @property
+    def title(self) -> str:
+        """The figures' title: scenario, policy and beta."""
         return f"{self.scenario.name}: {self.policy}, beta = {self.scenario.beta:g}"
 
     def plot_trajectories(self, path: str | Path) -> Path:
         """``trajectory.png``: targets and UAV paths (:mod:`nbo_casadi.plots`)."""
         from .plots import plot_trajectories
 
-        return plot_trajectories(self.steps, path, title=self._title())
+        return plot_trajectories(self.steps, path, title=self.title)
 
     def plot_report(self, path: str | Path) -> Path:
         """``report.png``: paths with messages, error, covariance and comm per agent."""
         from .plots import plot_report
 
-        return plot_report(self.steps, path, self._title(), self.scenario.min_separation)
+        return plot_report(self.steps, path, self.title, self.scenario.min_separation)
 
     def animate(self, path: str | Path) -> list[Path]:
         """``trajectory.gif`` (and an mp4 beside it with ffmpeg), one frame per step."""
         from .plots import animate
 
-        return animate(self.steps, path, self._title())
+        return animate(self.steps, path, self.title)
 
 
 @dataclass
@@ -316,6 +318,7 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     settle(state, decisions)
     s, world, agents, k = state.scenario, state.world, state.agents, state.step
     positions = world.uav_states[:, 0:2].copy()
+    means = np.array([a.tracker.means for a in agents])  # (A, M, 4) every agent's estimates
     state.inbox = [[] for _ in agents]
     messages = []
     for a, d in zip(agents, decisions, strict=True):
@@ -339,16 +342,14 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         ],
         "messages": messages,
         "decisions": [decision_record(a.index, d) for a, d in zip(agents, decisions, strict=True)],
-        "location_error": location_error(
-            world.target_states, np.array([a.tracker.means for a in agents])
-        ),
+        "location_error": location_error(world.target_states, means),
         "comm_cost": float(sum(m["path_cost"] for m in messages)),
         **dict(
             zip(
                 ("gospa", "ospa", "position_cov_trace"),
                 track_metrics(
                     world.target_states,
-                    np.array([a.tracker.means for a in agents]),
+                    means,
                     np.array([a.tracker.covariances for a in agents]),
                     s.ospa_order,
                     s.ospa_cutoff,

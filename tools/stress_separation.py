@@ -21,6 +21,7 @@ the step or on the straight flight to the next (the simulator's ``separation_vio
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -57,8 +58,14 @@ def _target(x, y, vx=0.0, vy=0.0):
     return {"x": float(x), "y": float(y), "vx": float(vx), "vy": float(vy)}
 
 
+@functools.cache
+def _model():
+    """The shipped two_uav model the scenes run on (read once)."""
+    return load_scenario(ROOT / "scenarios" / "two_uav.yaml")
+
+
 def _recoverable(uavs: list[dict]) -> bool:
-    sc = load_scenario(ROOT / "scenarios" / "two_uav.yaml")
+    sc = _model()
     states = [(u["x"], u["y"], u["speed"], math.radians(u["heading_deg"])) for u in uavs]
     return recoverable(np.array(states), sc)
 
@@ -127,7 +134,7 @@ def stress_scenes(count: int, seed: int = 0, max_uavs: int = 8) -> list[tuple[st
 
 def scene_scenario(name: str, spec: dict, policy: str, steps: int, horizon: int):
     """The shipped two_uav model (25 m separation) with the scene's UAVs and targets."""
-    data = load_scenario(ROOT / "scenarios" / "two_uav.yaml").to_dict()
+    data = _model().to_dict()
     data.update(name=name, steps=steps, policy=policy, uavs=spec["uavs"], targets=spec["targets"])
     data["planner"].update(spec["planner"], horizon=horizon, history=0, search="fast")
     del data["n_uavs"], data["n_targets"]
@@ -213,7 +220,7 @@ def main(argv=None) -> int:
         for task in tasks:
             rows.append(run_scene(task))
             print(_line(rows[-1]), flush=True)
-    s = load_scenario(ROOT / "scenarios" / "two_uav.yaml").min_separation
+    s = _model().min_separation
     summary = summarize(rows, s)
     wall = time.perf_counter() - t0
     print(
