@@ -17,10 +17,11 @@ Sections (each can be skipped, see --help):
   so this part runs in ``--workers`` processes (its times are not the 1-core timing);
 - scaling: fast search time per decision on generated scenes, N in {2, 3, 4, 6, 8} UAVs and
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
-- separation: what the minimum UAV separation costs: fast search time per decision on
-  three_uav (12 steps) and generated scenes (3x4, 8x8) with ``uav.min_separation`` at the
-  shipped 25 m and at 0, uncompiled on both sides (the same footing, no compile for the
-  variant), and the ratio of the CPU medians;
+- separation: what the minimum UAV separation costs: the fast search's decisions on the
+  snapshots of three_uav (12 steps) and generated scenes (3x4, 8x8) run with the shipped
+  25 m, each decided again with ``uav.min_separation`` 0, uncompiled on both sides (the same
+  footing, no compile for the variant): the ratio of the CPU medians and the per-decision
+  ratios;
 - stress: the separation's stress set (``tools/stress_separation.py``): 200 generated scenes
   under every policy, violations and least distances per policy and start class;
 - run: wall time of ``nbo-solve scenarios/two_uav.yaml`` end to end, uncompiled and compiled.
@@ -319,32 +320,42 @@ def bench_scaling(sizes, steps: int) -> list:
 
 
 def bench_separation(scenes, steps: int) -> list:
-    """Fast-search decisions with ``uav.min_separation`` at the shipped 25 m and at 0 on the
-    same scenes, uncompiled on both sides (the variant is a new structure: the same footing,
-    no compile), with the ratio of the CPU medians."""
+    """The same decisions with ``uav.min_separation`` at the shipped 25 m and at 0: the
+    snapshots of a run with the separation on, each decided by the fast search both ways,
+    uncompiled on both sides (the variant is a new structure: the same footing, no compile).
+    Reports each side's times, the ratio of the CPU medians and the median and p95 of the
+    per-decision CPU ratios."""
     set_compile(False)
     rows = []
     for label, sc0, n_steps in scenes:
-        pair = {}
-        for sep in (25.0, 0.0):
-            sc = replace(sc0, **{"uav.min_separation": sep})
-            times = fast_decisions(sc, n_steps or steps)
-            pair[sep] = stats(times)
+        on = replace(sc0, **{"uav.min_separation": 25.0})
+        off = replace(sc0, **{"uav.min_separation": 0.0})
+        views = [v for _, v in snapshots(on, n_steps or steps) if v.step >= 1]
+        pair = {25.0: [decide(fast_search, on, v) for v in views]}
+        decide(fast_search, off, views[0])  # builds the variant's solver, untimed
+        pair[0.0] = [decide(fast_search, off, v) for v in views]
+        ratios = np.array([a["cpu"] / b["cpu"] for a, b in zip(*pair.values(), strict=True)])
+        for sep, runs in pair.items():
             rows.append(
                 {
                     "scene": label,
-                    "n_uavs": sc.n_uavs,
-                    "n_targets": sc.n_targets,
+                    "n_uavs": on.n_uavs,
+                    "n_targets": on.n_targets,
                     "min_separation": sep,
-                    **pair[sep],
+                    **stats(runs),
+                    "iterations_mean": float(np.mean([r["iterations"] for r in runs])),
                 }
             )
-            print(
-                f"  separation {sep:g} m, {label}: {pair[sep]['cpu_median_ms']:.0f} ms CPU",
-                flush=True,
-            )
-        rows[-2]["cpu_ratio"] = pair[25.0]["cpu_median_ms"] / pair[0.0]["cpu_median_ms"]
-        rows[-2]["cpu_p95_ratio"] = pair[25.0]["cpu_p95_ms"] / pair[0.0]["cpu_p95_ms"]
+        a, b = rows[-2], rows[-1]
+        a["cpu_ratio"] = a["cpu_median_ms"] / b["cpu_median_ms"]
+        a["cpu_p95_ratio"] = a["cpu_p95_ms"] / b["cpu_p95_ms"]
+        a["paired_ratio_median"] = float(np.median(ratios))
+        a["paired_ratio_p95"] = float(np.percentile(ratios, 95))
+        print(
+            f"  separation, {label}: {a['cpu_median_ms']:.0f} ms against "
+            f"{b['cpu_median_ms']:.0f} ms CPU ({a['cpu_ratio']:.2f}x)",
+            flush=True,
+        )
     set_compile(True)
     return rows
 
@@ -550,12 +561,17 @@ def report(res: dict) -> str:
                 f"{r['p95_ms']:.0f}",
                 f"{r['cpu_median_ms']:.0f}",
                 f"{r['cpu_p95_ms']:.0f}",
+                f"{r['iterations_mean']:.1f}",
                 f"{r['cpu_ratio']:.2f}" if "cpu_ratio" in r else "",
+                f"{r['paired_ratio_median']:.2f} / {r['paired_ratio_p95']:.2f}"
+                if "paired_ratio_median" in r
+                else "",
             ]
             for r in res["separation"]
         ]
         out += [
-            "\nminimum separation on and off, fast search, uncompiled (L = 1)",
+            "\nminimum separation on and off on the same decisions, fast search, uncompiled"
+            " (L = 1)",
             table(
                 rows,
                 [
@@ -565,7 +581,9 @@ def report(res: dict) -> str:
                     "wall p95 ms",
                     "CPU median ms",
                     "CPU p95 ms",
+                    "IPOPT iterations",
                     "CPU ratio",
+                    "per-decision ratio median / p95",
                 ],
             ),
         ]
