@@ -521,3 +521,35 @@ class LazySolver:
         if attr.startswith("_"):
             raise AttributeError(attr)
         return getattr(self.function, attr)
+
+
+class SolverVariant:
+    """The NLP of ``base`` under other IPOPT ``options``, created on its first call: from
+    ``base``'s compiled library when it has one (no second compile), else uncompiled.
+    Behaves like the ``casadi.Function`` it wraps."""
+
+    def __init__(self, base, nlp: dict, options: dict):
+        self.base, self.nlp, self.options = base, nlp, options
+        self._solver: ca.Function | None = None
+
+    @property
+    def function(self) -> ca.Function:
+        if self._solver is None:
+            source, name = self.nlp, self.base.name
+            if isinstance(self.base, LazySolver):
+                _ = self.base.function  # compiles or loads the library, once
+                info = self.base.info
+                if info is not None and info.compiled:
+                    source = str(info.library)
+            else:
+                name = self.base.name()
+            self._solver = ca.nlpsol(name, "ipopt", source, self.options)
+        return self._solver
+
+    def __call__(self, *args, **kwargs):
+        return self.function(*args, **kwargs)
+
+    def __getattr__(self, attr):
+        if attr.startswith("_"):
+            raise AttributeError(attr)
+        return getattr(self.function, attr)

@@ -31,7 +31,7 @@ import numpy as np
 
 from .compile import LazySolver
 from .kinematics import CONTROL_SIZE, STATE_SIZE
-from .nbo import NBOProblem, SolveResult
+from .nbo import NBOProblem, SolveResult, WarmStart
 from .network import comm_graph, pair_index, shortest_path
 from .policies import Decision, make_planner
 from .results import to_jsonable
@@ -53,12 +53,14 @@ class InspectError(ValueError):
 
 @dataclass
 class Capture:
-    """One NLP solve a planner asked for: the problem, its parameters and start, the result."""
+    """One NLP solve a planner asked for: the problem, its parameters and start (plan x0,
+    or a neighbour's primal-dual point ``warm``), the result."""
 
     problem: NBOProblem
     p: np.ndarray
     x0: np.ndarray
     result: SolveResult
+    warm: WarmStart | None = None
 
 
 @contextmanager
@@ -69,12 +71,12 @@ def capture_solves(solve: bool):
     original = NBOProblem.solve
     records: list[Capture] = []
 
-    def recording(self, p, x0):
+    def recording(self, p, x0, warm=None):
         if solve:
-            res = original(self, p, x0)
+            res = original(self, p, x0, warm)
         else:
             res = SolveResult(np.asarray(x0, float), math.nan, NOT_SOLVED, False, 0, 0.0)
-        records.append(Capture(self, np.array(p, float), np.array(x0, float), res))
+        records.append(Capture(self, np.array(p, float), np.array(x0, float), res, warm))
         return res
 
     NBOProblem.solve = recording
@@ -461,6 +463,8 @@ def solve_report(scenario: Scenario, agent: int, decision: Decision, records, or
                 "status": r.result.status,
                 "iterations": r.result.iterations,
                 "seconds": r.result.seconds,
+                # started from a neighbour's solution (solver.warm_start), not the plan x0
+                "warm_start": r.warm is not None and r.problem.warm_solver is not None,
                 "nlp_objective": r.result.objective,
             }
             for r, o in zip(records, orders, strict=True)

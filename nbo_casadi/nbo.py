@@ -53,7 +53,7 @@ from itertools import product
 import casadi as ca
 import numpy as np
 
-from .compile import LazySolver, compile_enabled
+from .compile import LazySolver, SolverVariant, compile_enabled
 from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
@@ -75,6 +75,17 @@ SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 # far as it can tell. Accepted only at a feasible point (constraints within FEASIBLE_TOL).
 TINY_STEP_STATUS = "Search_Direction_Becomes_Too_Small"
 FEASIBLE_TOL = 1e-6
+# IPOPT started at a neighbour's solution: its primal-dual point kept (pushed off the bounds
+# by at most 1e-6) and the barrier parameter started near the end of a cold solve's path
+WARM_START_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-6,
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+}
 
 # A comm decision per plan step: None (send nothing) or (g, lag): send to g the observation
 # generated lag steps before that plan step. A comm sequence is a tuple of H of them.
@@ -159,6 +170,16 @@ class CostTerms:
 
 
 @dataclass(frozen=True)
+class WarmStart:
+    """A solved NLP's primal-dual point (IPOPT's x with the lifted variables and slacks,
+    lam_x, lam_g), from which a neighbouring NLP (other comm parameters) is started."""
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+
+
+@dataclass(frozen=True)
 class SolveResult:
     x: np.ndarray
     objective: float
@@ -166,6 +187,7 @@ class SolveResult:
     success: bool
     iterations: int
     seconds: float
+    start: WarmStart | None = None  # this solution as a start for a neighbour (on success)
 
 
 @dataclass
@@ -190,6 +212,8 @@ class NBOProblem:
     lifted_value: ca.Function  # (x, p) -> z, the lifted variables implied by plan x
     # (x, p) -> SEPARATION_OUTPUTS at plan x (None with min_separation = 0)
     separation_fn: ca.Function | None = None
+    # the same NLP under WARM_START_OPTIONS (None with solver.warm_start false)
+    warm_solver: ca.Function | None = None
 
     @property
     def n_slack(self) -> int:
@@ -284,16 +308,22 @@ class NBOProblem:
         return max(b for _, b in self.p_groups.values())
 
     # ----- solving -----------------------------------------------------------------------
-    def solve(self, p: np.ndarray, x0: np.ndarray) -> SolveResult:
-        """Solve with IPOPT from ``x0``; never raises on solver failure."""
+    def solve(self, p: np.ndarray, x0: np.ndarray, warm: WarmStart | None = None) -> SolveResult:
+        """Solve with IPOPT from plan ``x0``, or, given ``warm`` (a neighbour's solution)
+        and ``solver.warm_start`` on, from that primal-dual point with a small barrier
+        parameter (WARM_START_OPTIONS); never raises on solver failure."""
         start = time.perf_counter()
+        bounds = {"lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if warm is not None and self.warm_solver is not None:
+            solver = self.warm_solver
+            args = {"x0": warm.x, "lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
+        else:
+            solver, args = self.solver, {"x0": self.nlp_x0(x0, p)}
         try:
-            sol = self.solver(
-                x0=self.nlp_x0(x0, p), p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg
-            )
-            stats = self.solver.stats()
-            x = np.asarray(sol["x"]).ravel()[: self.n_x]
-            f = float(sol["f"])
+            sol = solver(p=p, **args, **bounds)
+            stats = solver.stats()
+            x_nlp = np.asarray(sol["x"]).ravel()
+            x, f = x_nlp[: self.n_x], float(sol["f"])
             status = str(stats.get("return_status", "unknown"))
             iters = int(stats.get("iter_count", -1))
             converged = status in SUCCESS_STATUSES or (
@@ -302,8 +332,12 @@ class NBOProblem:
         except RuntimeError as exc:  # evaluation errors (NaN/Inf) surface as RuntimeError
             x, f, status, iters = np.asarray(x0, float), float("nan"), f"error: {exc}", -1
             converged = False
-        ok = converged and np.all(np.isfinite(x)) and np.isfinite(f)
-        return SolveResult(x, f, status, bool(ok), iters, time.perf_counter() - start)
+        ok = bool(converged and np.all(np.isfinite(x)) and np.isfinite(f))
+        point = None
+        if ok:
+            lam = (np.asarray(sol[k]).ravel() for k in ("lam_x", "lam_g"))
+            point = WarmStart(x_nlp, *lam)
+        return SolveResult(x, f, status, ok, iters, time.perf_counter() - start, point)
 
     def violation(self, sol: dict) -> float:
         """Largest bound or constraint violation of an IPOPT solution (``sol`` its output)."""
@@ -602,6 +636,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:
         solver = ca.nlpsol("nbo", "ipopt", nlp, options)
+    warm_solver = None
+    if solver_opts["warm_start"]:
+        warm_solver = SolverVariant(solver, nlp, {**options, **WARM_START_OPTIONS})
     cost_terms = ca.Function(
         "nbo_cost_terms", [x, p], [traces, comm, ectg], ["x", "p"], ["trace", "comm", "ectg"]
     )
@@ -640,6 +677,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         )
         if sep.rows.numel()
         else None,
+        warm_solver,
     )
 
 

@@ -182,6 +182,12 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         _one_of("nested", "lifted", "auto"),
         "NLP form: nested, lifted (covariances as variables), auto (lifted from N M >= 12)",
     ),
+    "solver.warm_start": (
+        bool,
+        True,
+        None,
+        "start a comm candidate from a solved neighbour's primal-dual point (true | false)",
+    ),
 }
 COORDINATE_MAX = 1e6  # m: |x|, |y| of UAVs and targets
 SPEED_MAX = 1e3  # m/s: |vx|, |vy| of targets (UAV speeds: uav.speed_min/max)

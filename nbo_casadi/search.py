@@ -142,23 +142,26 @@ def solve_sequences(
     sequences: Sequence[CommSequence],
     keep_all: bool = False,
 ) -> Plan:
-    """Solve the NLP for each sequence from ``x_guess``; return the best by true cost."""
+    """Solve the NLP for each sequence, the first from ``x_guess`` and each later one from
+    the first solved candidate's solution (warm start); return the best by true cost."""
     start = time.perf_counter()
     p_guess = problem.pack_params(inputs, CommParams.none(problem.structure))
     guess_positions = problem.positions(x_guess, p_guess)
     paths = plan_paths(guess_positions, problem.scenario.comm_range, agent)
     best: Plan | None = None
     failed, iterations, statuses, scored = 0, 0, set(), []
+    warm = None
     for seq in sequences:
         comm = encode_comm(
             problem.structure, agent, seq, guess_positions, problem.scenario.comm_range, paths
         )
-        sol = problem.solve(problem.pack_params(inputs, comm), x_guess)
+        sol = problem.solve(problem.pack_params(inputs, comm), x_guess, warm)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
         if not sol.success:
             failed += 1
             continue
+        warm = warm or sol.start
         cost, terms = true_cost(problem, sol.x, inputs, agent, seq)
         if keep_all:
             scored.append((seq, cost))
@@ -414,9 +417,10 @@ def fast_search(
        and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
     3. Budget left goes to the best incumbent's runners-up on its own trajectory, those
        within ``explore_margin`` (2 %) of its cost there.
-    The lowest true cost of the solved candidates wins. Every NLP is solved from ``x_guess``
-    with the relay paths fixed at the guess positions, exactly as :func:`exhaustive_search`
-    solves it, so when both pick the same sequence they return the same plan."""
+    The lowest true cost of the solved candidates wins. Every NLP has the relay paths fixed
+    at the guess positions, as in :func:`exhaustive_search`. The first seed is solved from
+    ``x_guess``; every later candidate from the primal-dual solution of the candidate whose
+    trajectory proposed it (``solver.warm_start``; off, all from ``x_guess``)."""
     start = time.perf_counter()
     frame = (
         AgentFrame(problem, inputs, agent) if AgentFrame.applies(problem, inputs, agent) else None
@@ -433,10 +437,13 @@ def fast_search(
     tried: dict[CommSequence, tuple | None] = {}
     failed, iterations, statuses, n_scored = 0, 0, set(), 0
 
-    def solve(seq: CommSequence):
+    def solve(seq: CommSequence, parent: CommSequence | None = None):
+        """Solve ``seq``'s NLP from x_guess, or from the solution of ``parent`` (the solved
+        candidate whose trajectory proposed it) when there is one."""
         nonlocal failed, iterations
         comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range, guess_paths)
-        sol = fp.solve(fp.pack_params(fin, comm), xg)
+        warm = tried[parent][0].start if tried.get(parent) is not None else None
+        sol = fp.solve(fp.pack_params(fin, comm), xg, warm)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
         if not sol.success:
@@ -465,14 +472,15 @@ def fast_search(
         for k in range(H)
     ]
     n_scored += scorer.n_evaluated
-    queue = list(dict.fromkeys([scorer.sequence(quiet), scorer.sequence(singles)]))
+    first, second = scorer.sequence(quiet), scorer.sequence(singles)
+    queue = [(first, None)] + ([(second, first)] if second != first else [])
     searched: dict[CommSequence, SequenceScorer] = {}
     while queue and len(tried) < max_solves:
-        for seq in queue:
+        for seq, parent in queue:
             if seq not in tried and len(tried) < max_solves:
-                solve(seq)
+                solve(seq, parent)
         # search each solved incumbent's own trajectory; its cheaper picks are solved next
-        picks: list[tuple[float, CommSequence]] = []
+        picks: list[tuple[float, CommSequence, CommSequence]] = []
         for seq, result in list(tried.items()):
             if result is None or seq in searched:
                 continue
@@ -481,8 +489,8 @@ def fast_search(
             n_scored += scorer.n_evaluated
             pick = scorer.sequence(indices)
             if pick not in tried:
-                picks.append((cost, pick))
-        queue = [pick for _, pick in sorted(picks, key=lambda item: item[0])]
+                picks.append((cost, pick, seq))
+        queue = [(pick, seq) for _, pick, seq in sorted(picks, key=lambda item: item[0])]
     # budget left: the incumbent's runners-up on its own trajectory, which may pay once
     # the kinematics adapt (e.g. a message moved by a step)
     incumbent = best_solved()
@@ -494,7 +502,7 @@ def fast_search(
             if len(tried) >= max_solves or scorer.seen[indices] > limit:
                 break
             if scorer.sequence(indices) not in tried:
-                solve(scorer.sequence(indices))
+                solve(scorer.sequence(indices), incumbent[0])
     silent = (None,) * H
     if best_solved() is None and silent not in tried:
         solve(silent)  # the searched picks failed: the silent plan is the safe fallback

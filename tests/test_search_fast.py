@@ -104,7 +104,10 @@ def test_fast_equals_exhaustive_when_one_sequence_is_clearly_best(scene, agent, 
     fast = fast_search(problem, inputs, agent, 3, x0)
     assert fast.sequence == exact.sequence
     assert fast.cost == pytest.approx(exact.cost, rel=1e-9)
-    np.testing.assert_allclose(fast.x, exact.x, atol=1e-6)
+    # the same plan, warm starts aside: the last step's controls move no UAV within the
+    # horizon (Euler: they set the state after it), so the cost is flat in them here
+    controls = [problem.controls(plan.x)[:, :-1] for plan in (fast, exact)]
+    np.testing.assert_allclose(*controls, atol=1e-6)
 
 
 def test_fast_out_of_range_partner_is_never_booked(scene):

@@ -304,7 +304,7 @@ def test_a_failed_solve_flies_the_backup_and_stays_separated(two_uav, monkeypatc
     each UAV flies its backup circle."""
     from nbo_casadi.nbo import NBOProblem, SolveResult
 
-    def fail(self, p, x0):
+    def fail(self, p, x0, warm=None):
         return SolveResult(np.asarray(x0, float), float("nan"), "injected", False, 0, 0.0)
 
     monkeypatch.setattr(NBOProblem, "solve", fail)

@@ -87,7 +87,7 @@ def test_solver_failure_falls_back_and_is_recorded(tiny, monkeypatch):
     advance(state)  # step 0 solves normally: there is a previous plan to fall back on
     from nbo_casadi.nbo import NBOProblem
 
-    def failing_solve(self, p, x0):
+    def failing_solve(self, p, x0, warm=None):
         return SolveResult(
             np.full_like(x0, np.nan), float("nan"), "Infeasible_Problem_Detected", False, 3, 0.0
         )
@@ -122,7 +122,7 @@ def test_level_flight_when_the_very_first_solve_fails(tiny, monkeypatch):
     monkeypatch.setattr(
         NBOProblem,
         "solve",
-        lambda self, p, x0: SolveResult(x0, float("nan"), "error: NaN", False, -1, 0.0),
+        lambda self, p, x0, warm=None: SolveResult(x0, float("nan"), "error: NaN", False, -1, 0.0),
     )
     result = run(tiny)
     assert result.metrics["fallbacks"] == 2 * tiny.steps

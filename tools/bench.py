@@ -11,10 +11,11 @@ Sections (each can be skipped, see --help):
 - timing: wall time per UAV decision (median, p95) of ``fast`` (compiled and uncompiled)
   and ``exhaustive`` on the same snapshots of two_uav and three_uav (L = 1), in this
   process, one decision at a time (1 core);
-- quality: ``fast`` against ``exhaustive`` on >= 200 snapshots of two_uav (L = 1, beta in
-  {1, 50, 100}): share with the same first-step action (same (g, l) and own control within
-  1 % of its bounds), mean and max relative cost gap. Exhaustive is 729 NLPs per snapshot,
-  so this part runs in ``--workers`` processes (its times are not the 1-core timing);
+- quality: ``fast`` against ``exhaustive`` (every candidate from the warm-start plan, the
+  exact reference) on 306 snapshots of two_uav at beta in {1, 50, 100}: 204 with L = 0 (64
+  candidates) and 102 with L = 1 (729): share with the same first-step action (same (g, l)
+  and own control within 1 % of its bounds), mean and max relative cost gap. This part runs
+  in ``--workers`` processes (its times are not the 1-core timing);
 - scaling: fast search time per decision on generated scenes, N in {2, 3, 4, 6, 8} UAVs and
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
 - separation: what the minimum UAV separation costs: the fast search's decisions on the
@@ -190,8 +191,10 @@ BUDGETS = (3, 4, 5)  # max_solves of the fast search compared in the quality sec
 
 
 def _quality_item(item):
+    """The fast search at each budget against the exact reference: exhaustive with every
+    candidate solved from the warm-start plan (``solver.warm_start`` off)."""
     sc, view = item
-    exact = decide(exhaustive_search, sc, view)
+    exact = decide(exhaustive_search, replace(sc, **{"solver.warm_start": False}), view)
     fast = {b: decide(functools.partial(fast_search, max_solves=b), sc, view) for b in BUDGETS}
     return fast, exact
 
@@ -633,7 +636,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="processes for the quality part")
     ap.add_argument("--quality-steps", type=int, default=34, help="steps per quality run")
     ap.add_argument(
-        "--quality-l1", type=int, default=24, help="snapshots with L = 1 (729 NLPs each)"
+        "--quality-l1", type=int, default=102, help="snapshots with L = 1 (729 NLPs each)"
     )
     args = ap.parse_args(argv)
     if args.only is not None:
