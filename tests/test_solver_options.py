@@ -1,0 +1,111 @@
+"""Solver options that are only speed-ups reach the reference path's optimum and leave the
+closed loop as it is.
+
+The reference path is every comm candidate solved from the warm-start plan. With
+``solver.warm_start`` each candidate after the first starts from a solved neighbour's
+primal-dual point instead: the same local optimum, in fewer IPOPT iterations. (The other
+options have their own tests: nested against lifted and exact against limited-memory
+Hessians in test_nbo.py, compiled against uncompiled in test_compile.py.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nbo_casadi.nbo import ProblemStructure, build_problem, comm_sequences, encode_comm
+from nbo_casadi.policies import view_inputs
+from nbo_casadi.scenario import replace
+from nbo_casadi.search import AgentFrame
+from nbo_casadi.simulation import run, start, views
+
+from .conftest import SCENARIOS
+
+
+def _shipped(**overrides):
+    """two_uav as shipped (25 m separation, fast search), H = 3, L = 1."""
+    from nbo_casadi.scenario import load_scenario
+
+    base = {"planner.horizon": 3, "planner.history": 1, "steps": 4}
+    return load_scenario(SCENARIOS / "two_uav.yaml", {**base, **overrides})
+
+
+def _frame_cases(scenario, step_views):
+    """(problem, every candidate's params, x_guess) in the agent frame, per view."""
+    out = []
+    for view in step_views:
+        st = ProblemStructure(scenario.n_uavs, scenario.n_targets, scenario.horizon, 1)
+        problem = build_problem(scenario, st)
+        inputs = view_inputs(view, scenario.beta)
+        frame = AgentFrame(problem, inputs, view.agent)
+        fp, fin = frame.problem, frame.inputs
+        x_guess = frame.x_to_frame(problem.initial_guess(view.uav_states, view.previous_plan))
+        positions = fp.positions(x_guess, fp.pack_params(fin, fp_none(fp)))
+        params = [
+            fp.pack_params(fin, encode_comm(fp.structure, 0, seq, positions, scenario.comm_range))
+            for seq in comm_sequences(0, fp.structure, view.step)
+        ]
+        out.append((fp, params, x_guess))
+    return out
+
+
+def fp_none(problem):
+    from nbo_casadi.nbo import CommParams
+
+    return CommParams.none(problem.structure)
+
+
+@pytest.mark.parametrize("separation", [25.0, 0.0])
+def test_a_warm_started_candidate_reaches_the_reference_optimum(separation):
+    """Every candidate of a decision, started from the first candidate's solution, reaches
+    the objective of its solve from the warm-start plan, in fewer iterations in total."""
+    sc = _shipped(**{"uav.min_separation": separation, "planner.beta": 50.0})
+    state = start(sc)
+    from nbo_casadi.simulation import advance
+
+    advance(state)
+    advance(state)
+    cases = _frame_cases(sc, views(state))
+    cold_iterations = warm_iterations = compared = 0
+    for problem, params, x_guess in cases:
+        assert problem.warm_solver is not None
+        first = problem.solve(params[0], x_guess)
+        assert first.success and first.start is not None
+        for p in params[1:]:
+            cold = problem.solve(p, x_guess)
+            warm = problem.solve(p, x_guess, first.start)
+            assert cold.success and warm.success
+            assert warm.objective == pytest.approx(cold.objective, rel=1e-6)
+            np.testing.assert_allclose(
+                problem.controls(warm.x)[:, :-1], problem.controls(cold.x)[:, :-1], atol=1e-4
+            )
+            cold_iterations += cold.iterations
+            warm_iterations += warm.iterations
+            compared += 1
+    assert compared >= 2 * 26  # both agents, every other sequence (27 at H = 3, L = 1)
+    assert warm_iterations < 0.8 * cold_iterations
+
+
+def test_warm_starts_leave_the_closed_loop_unchanged():
+    """The same short run (shipped separation, fast search) with and without warm starts:
+    the same messages and controls at every step."""
+
+    def decisions(warm: bool):
+        result = run(_shipped(**{"solver.warm_start": warm}))
+        return [[d for d in step["decisions"]] for step in result.steps]
+
+    on, off = decisions(True), decisions(False)
+    assert len(on) == len(off) == 4
+    for step_on, step_off in zip(on, off, strict=True):
+        for a, b in zip(step_on, step_off, strict=True):
+            assert a["sequence"] == b["sequence"] and a["message"] == b["message"]
+            np.testing.assert_allclose(a["control"], b["control"], atol=1e-5)
+            assert a["cost"] == pytest.approx(b["cost"], rel=1e-6)
+
+
+def test_warm_start_off_solves_every_candidate_from_the_plan():
+    sc = _shipped(**{"solver.warm_start": False})
+    problem = build_problem(sc, ProblemStructure(2, 2, 3, 1, own_sensor_only=True))
+    assert problem.warm_solver is None
+    sc_on = replace(sc, **{"solver.warm_start": True})
+    assert build_problem(sc_on, ProblemStructure(2, 2, 3, 1, own_sensor_only=True)).warm_solver
