@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import product
 
 import casadi as ca
@@ -214,6 +214,8 @@ class NBOProblem:
     separation_fn: ca.Function | None = None
     # the same NLP under WARM_START_OPTIONS (None with solver.warm_start false)
     warm_solver: ca.Function | None = None
+    # (inputs, p of those inputs without comm): pack_params' cache of its last inputs
+    _inputs_packed: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_slack(self) -> int:
@@ -273,7 +275,25 @@ class NBOProblem:
 
     # ----- parameters --------------------------------------------------------------------
     def pack_params(self, inputs: PlanInputs, comm: CommParams) -> np.ndarray:
-        """The parameter vector p for one solve (layout in :attr:`p_groups`)."""
+        """The parameter vector p for one solve (layout in :attr:`p_groups`): the inputs'
+        part (packed once per inputs object, the searches pack many comms on one) and the
+        comm part."""
+        if self._inputs_packed is None or self._inputs_packed[0] is not inputs:
+            self._inputs_packed = (inputs, self._pack_inputs(inputs))
+        p = self._inputs_packed[1].copy()
+        s = self.structure
+        values = {
+            "comm_w": comm.weights.transpose(0, 2, 1).reshape(s.horizon, -1).T,  # g + N lag
+            "link_use": comm.link_use.T,
+            "no_path": comm.no_path,
+        }
+        for name, value in values.items():
+            a, b = self.p_groups[name]
+            p[a:b] = np.ravel(value, order="F")
+        return p
+
+    def _pack_inputs(self, inputs: PlanInputs) -> np.ndarray:
+        """p with every group but the comm ones filled from ``inputs`` (those left 0)."""
         s = self.structure
         values = {
             "s0": np.asarray(inputs.uav_states, float).T,
@@ -284,9 +304,6 @@ class NBOProblem:
             .reshape(s.history * s.n_targets, 2)
             .T,
             "sense": np.asarray(inputs.sense, float),
-            "comm_w": comm.weights.transpose(0, 2, 1).reshape(s.horizon, -1).T,  # g + N lag
-            "link_use": comm.link_use.T,
-            "no_path": comm.no_path,
             "beta": np.array([inputs.beta]),
             "sides": np.ones(s.n_uavs)
             if inputs.backup_sides is None
@@ -300,7 +317,8 @@ class NBOProblem:
         }
         p = np.zeros(self.n_p)
         for name, (a, b) in self.p_groups.items():
-            p[a:b] = np.ravel(values[name], order="F")
+            if name in values:
+                p[a:b] = np.ravel(values[name], order="F")
         return p
 
     @property
