@@ -35,11 +35,17 @@ exit), or the solver stays uncompiled when there is no compiler. Every process r
 checks, dask and process-pool workers included: a shared ``NBO_CACHE_DIR`` (e.g. on a
 cluster's shared home) is used only when it passes them, else each worker builds its own.
 
-Compiling is on by default: the first solve of a structure compiles it (a notice on
-stderr says so; ~40-100 s of gcc for two_uav, once per machine), every later process loads
-the cached library. ``NBO_COMPILE=0`` (or ``off``/``no``/``false``) switches it off, e.g.
-for the test suite, which never waits for a compiler. With no C compiler on PATH the
-uncompiled solver is used whatever ``NBO_COMPILE`` says.
+Compiling is on by default, in the background: the first solve of a structure writes the C
+code (about a second), hands the key's lock to a detached process that runs gcc (a notice on
+stderr says so) and goes on with the uncompiled solver; every POLL_SECONDS the solver looks
+for the library and switches to it between two solves once it is there. The compiler outlives
+a short run, and every later process loads the cached library; a process that finds the lock
+held solves uncompiled and switches in the same way. ``NBO_COMPILE=wait`` makes the first
+solve wait for gcc instead (benchmarks that time compiled solves), ``NBO_COMPILE=0`` (or
+``off``/``no``/``false``) switches compiling off, e.g. for the test suite, which never waits
+for a compiler. With no C compiler on PATH the uncompiled solver is used whatever
+``NBO_COMPILE`` says; in a private fallback folder (removed at exit) nothing is compiled
+in the background.
 """
 
 from __future__ import annotations
@@ -56,7 +62,7 @@ import tempfile
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TypeVar
 
@@ -74,13 +80,26 @@ DEFAULT_FLAGS = ("-O1",)
 # of MB): such structures (e.g. 4 UAVs x 4 targets and up) stay uncompiled.
 MAX_COMPILE_INSTRUCTIONS = 500_000
 FORMAT = 1  # bump when the cache layout changes
+BUILDING = "compiling in the background"  # CompileInfo.reason while the library is built
+BUILDING_ELSEWHERE = "being compiled by another process"
+POLL_SECONDS = 1.0  # how often a solver waiting for its library looks for it
 T = TypeVar("T")
 
 
+def compile_mode() -> str:
+    """``NBO_COMPILE``: "off" (``0``, ``off``, ``no``, ``false``), "wait" (``wait``: the first
+    solve of a structure waits for gcc), else "background" (the default: gcc runs in a
+    detached process while the solves go on uncompiled, and they switch to the library once
+    it is built; later processes load it from the cache)."""
+    value = os.environ.get(COMPILE_ENV, "1").strip().lower()
+    if value in ("0", "off", "no", "false"):
+        return "off"
+    return "wait" if value == "wait" else "background"
+
+
 def compile_enabled() -> bool:
-    """True unless ``NBO_COMPILE`` switches compiled solvers off (``0``, ``off``, ``no``,
-    ``false``)."""
-    return os.environ.get(COMPILE_ENV, "1").strip().lower() not in ("0", "off", "no", "false")
+    """True unless ``NBO_COMPILE`` switches compiled solvers off."""
+    return compile_mode() != "off"
 
 
 def cache_dir() -> Path:
@@ -245,6 +264,9 @@ class CompileInfo:
     library: Path | None
     seconds: float  # wall time of obtaining the solver (codegen + compile, or load)
     reason: str = ""  # why not compiled, if not
+    # True: the library is being compiled in the background (``library`` is where it will
+    # be); :func:`poll_background` loads it once it is there
+    pending: bool = False
 
 
 def structure_key(nlp: dict, options: dict, flags: tuple[str, ...] | None = None) -> str:
@@ -280,45 +302,106 @@ def _valid(library: Path, meta: Path, key: str) -> bool:
         return False
 
 
-def _compile(
-    function: ca.Function, name: str, library: Path, meta: Path, key: str, cc: str, flags
-) -> None:
-    """Generate C for ``function`` (an nlpsol: the functions it calls) and build ``library``
-    (atomically)."""
-    directory = library.parent
+def _generate(function: ca.Function, name: str, folder: str) -> str:
+    """Write C for ``function`` (an nlpsol: the functions it calls) into ``folder``; returns
+    the source file's name."""
+    source = f"{name}.c"
+    cwd = os.getcwd()
+    os.chdir(folder)  # the code generators write into the working directory
+    try:
+        if function.is_a("Nlpsol", True):
+            function.generate_dependencies(source)
+        else:
+            function.generate(source)
+    finally:
+        os.chdir(cwd)
+    return source
+
+
+def _link(job: dict) -> None:
+    """Compile ``job["source"]`` (in ``job["folder"]``) into ``job["library"]`` with its
+    record ``job["meta"]``, both appearing atomically (``os.replace``)."""
     begin = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix=".build_", dir=directory) as tmp:
-        source = f"{name}.c"
-        cwd = os.getcwd()
-        os.chdir(tmp)  # the code generators write into the working directory
-        try:
-            if function.is_a("Nlpsol", True):
-                function.generate_dependencies(source)
-            else:
-                function.generate(source)
-        finally:
-            os.chdir(cwd)
-        built = Path(tmp) / library.name
-        subprocess.run(
-            [cc, "-fPIC", "-shared", *flags, str(Path(tmp) / source), "-o", str(built)],
-            check=True,
-            capture_output=True,
-        )
-        record = {
-            "key": key,
-            "sha256": _sha256(built),
-            "casadi": ca.__version__,
-            "flags": list(flags),
-            "compiler": cc,
-            "build_seconds": round(time.perf_counter() - begin, 3),  # codegen + compile, wall
-            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        }
-        tmp_meta = Path(tmp) / meta.name
-        tmp_meta.write_text(json.dumps(record, indent=1))
-        os.chmod(built, 0o700)  # whatever the umask: only this user may change them
-        os.chmod(tmp_meta, 0o600)
-        os.replace(built, library)
-        os.replace(tmp_meta, meta)
+    folder, library, meta = Path(job["folder"]), Path(job["library"]), Path(job["meta"])
+    built = folder / library.name
+    subprocess.run(
+        [
+            job["cc"],
+            "-fPIC",
+            "-shared",
+            *job["flags"],
+            str(folder / job["source"]),
+            "-o",
+            str(built),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    record = {
+        "key": job["key"],
+        "sha256": _sha256(built),
+        "casadi": ca.__version__,
+        "flags": list(job["flags"]),
+        "compiler": job["cc"],
+        # codegen + compile, wall
+        "build_seconds": round(job["codegen_seconds"] + time.perf_counter() - begin, 3),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    tmp_meta = folder / meta.name
+    tmp_meta.write_text(json.dumps(record, indent=1))
+    os.chmod(built, 0o700)  # whatever the umask: only this user may change them
+    os.chmod(tmp_meta, 0o600)
+    os.replace(built, library)
+    os.replace(tmp_meta, meta)
+
+
+def _compile(
+    function: ca.Function,
+    name: str,
+    library: Path,
+    meta: Path,
+    key: str,
+    cc: str,
+    flags,
+    lock: _Lock | None = None,
+) -> None:
+    """Generate C for ``function`` and build ``library`` (atomically). With ``lock`` (the
+    key's, held) the C compiler runs in a detached process that takes the lock over and
+    releases it when the library is in place (:func:`_link_in_background`)."""
+    begin = time.perf_counter()
+    folder = tempfile.mkdtemp(prefix=".build_", dir=library.parent)
+    job = {"folder": folder, "library": str(library), "meta": str(meta), "key": key, "cc": cc}
+    job["flags"] = list(flags)
+    try:
+        job["source"] = _generate(function, name, folder)
+        job["codegen_seconds"] = time.perf_counter() - begin
+        if lock is not None:
+            fd = lock.hand_over()
+            code = "import json, sys; from nbo_casadi.compile import _link_in_background as f"
+            subprocess.Popen(
+                [sys.executable, "-c", f"{code}; f(json.loads(sys.argv[1]))", json.dumps(job)],
+                pass_fds=(fd,),
+                start_new_session=True,  # survives this process (and its Ctrl-C)
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+            os.close(fd)  # the child holds the lock now
+            return
+        _link(job)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def _link_in_background(job: dict) -> None:
+    """The detached compile of :func:`_compile`: gcc, the record, the atomic rename; the
+    build folder removed in any case. The key's lock is released when this process exits."""
+    try:
+        _link(job)
+    finally:
+        shutil.rmtree(job["folder"], ignore_errors=True)
 
 
 def _hessian_instructions(solver: ca.Function) -> int:
@@ -329,16 +412,23 @@ def _hessian_instructions(solver: ca.Function) -> int:
 
 
 def _through_cache(
-    directory: Path, name: str, key: str, load: Callable[[Path], T], build: Callable
+    directory: Path,
+    name: str,
+    key: str,
+    load: Callable[[Path], T],
+    build: Callable,
+    background: bool = False,
 ) -> tuple[T | None, bool, bool, Path | None, str]:
     """The cache protocol of every compiled library (module docstring). ``directory`` is
     created private if missing and checked; if it fails the checks or cannot be used, a
-    warning says why and this process's private temporary folder is used instead. Returns
-    (loaded library or None, hit, rebuilt, library path, reason when None)."""
+    warning says why and this process's private temporary folder is used instead (where
+    nothing is built in the background: it goes at exit). Returns (loaded library or None,
+    hit, rebuilt, library path, reason when None; reason :data:`BUILDING` or
+    :data:`BUILDING_ELSEWHERE`: the library at that path is being compiled)."""
     problem = _private_folder(directory)
     if not problem:
         try:
-            return _in_folder(directory, name, key, load, build)
+            return _in_folder(directory, name, key, load, build, background)
         except OSError as exc:
             problem = f"cannot be used ({exc})"
     fallback, why = _fallback_folder()
@@ -356,16 +446,26 @@ def _through_cache(
 
 
 def _in_folder(
-    directory: Path, name: str, key: str, load: Callable[[Path], T], build: Callable
+    directory: Path,
+    name: str,
+    key: str,
+    load: Callable[[Path], T],
+    build: Callable,
+    background: bool = False,
 ) -> tuple[T | None, bool, bool, Path | None, str]:
     """The cache protocol in a checked folder, under the key's lock: a cached library whose
     files pass the checks and whose record matches is loaded (a hit); files that fail the
     checks (with a warning), or are corrupt or unloadable, are removed (rebuilt) and
-    ``build(library, meta)`` compiles a new one, or returns the reason not to. Raises
-    OSError when the lock or the old files cannot be handled."""
+    ``build(library, meta, lock)`` compiles a new one, or returns the reason not to. In the
+    background (``background``) the lock is not waited for: held by another process, that
+    process is compiling it; ``build`` gets the lock to hand to its detached compiler.
+    Raises OSError when the lock or the old files cannot be handled."""
     library, meta = _paths(directory, name, key)
     rebuilt = False
-    with _Lock(directory / f"{library.stem}.lock"):
+    lock = _Lock(directory / f"{library.stem}.lock", wait=not background)
+    with lock:
+        if not lock.held:
+            return None, False, False, library, BUILDING_ELSEWHERE
         if os.path.lexists(library) or os.path.lexists(meta):
             unsafe = [(p, why) for p in (library, meta) if (why := _unsafe_file(p))]
             for path, why in unsafe:
@@ -379,9 +479,9 @@ def _in_folder(
             for path in (library, meta):
                 path.unlink(missing_ok=True)
         try:
-            reason = build(library, meta)
+            reason = build(library, meta, lock if background else None)
             if reason:
-                return None, False, rebuilt, None, reason
+                return None, False, rebuilt, library if reason == BUILDING else None, reason
             return load(library), False, rebuilt, library, ""
         except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
             for path in (library, meta):
@@ -390,11 +490,15 @@ def _in_folder(
 
 
 def compiled_function(
-    function: ca.Function, directory: Path | None = None, flags: tuple[str, ...] | None = None
+    function: ca.Function,
+    directory: Path | None = None,
+    flags: tuple[str, ...] | None = None,
+    background: bool = False,
 ) -> tuple[ca.Function, CompileInfo]:
     """``function`` (an SX Function without derivatives, e.g. the nested objective the fast
     search scores candidates with) as compiled C, cached like the solvers; the function
-    itself when there is no compiler or the build fails."""
+    itself when there is no compiler or the build fails, or (``background``) while it is
+    compiled in the background (``CompileInfo.pending``: see :func:`poll_background`)."""
     start = time.perf_counter()
     flags = DEFAULT_FLAGS if flags is None else tuple(flags)
     h = hashlib.sha256()
@@ -404,42 +508,83 @@ def compiled_function(
     key, name = h.hexdigest(), function.name()
     cc = find_compiler()
 
-    def build(library: Path, meta: Path) -> str:
+    def build(library: Path, meta: Path, lock: _Lock | None) -> str:
         if cc is None:
             return "no C compiler found (set CC or install gcc)"
-        _compile(function, name, library, meta, key, cc, flags)
-        return ""
+        _compile(function, name, library, meta, key, cc, flags, lock)
+        return BUILDING if lock is not None else ""
 
     directory = Path(directory) if directory is not None else cache_dir()
     compiled, hit, rebuilt, library, reason = _through_cache(
-        directory, name, key, lambda path: ca.external(name, str(path)), build
+        directory, name, key, lambda path: ca.external(name, str(path)), build, background
     )
     seconds = time.perf_counter() - start
     if compiled is None:
-        return function, CompileInfo(False, False, rebuilt, key, None, seconds, reason)
+        pending = reason in (BUILDING, BUILDING_ELSEWHERE)
+        info = CompileInfo(False, False, rebuilt, key, library, seconds, reason, pending)
+        return function, info
     return compiled, CompileInfo(True, hit, rebuilt, key, library, seconds)
 
 
 class _Lock:
-    def __init__(self, path: Path):
-        self.path, self.fh = path, None
+    """The exclusive file lock of one cache key (``flock``), waited for or (``wait`` False)
+    only tried: ``held`` says whether this process got it."""
+
+    def __init__(self, path: Path, wait: bool = True):
+        self.path, self.wait, self.fh, self.held = path, wait, None, False
 
     def __enter__(self):
-        if fcntl is not None:  # mode 0600, and never through a symlink
-            flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
-            self.fh = os.open(self.path, flags, 0o600)
-            try:
-                fcntl.flock(self.fh, fcntl.LOCK_EX)
-            except BaseException:
-                os.close(self.fh)
-                raise
+        if fcntl is None:
+            self.held = True
+            return self
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)  # 0600, no symlink
+        self.fh = os.open(self.path, flags, 0o600)
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | (0 if self.wait else fcntl.LOCK_NB))
+            self.held = True
+        except BlockingIOError:
+            os.close(self.fh)
+            self.fh = None
+        except BaseException:
+            os.close(self.fh)
+            raise
         return self
+
+    def hand_over(self) -> int:
+        """A duplicate of the locked descriptor for a child process (the lock lives while
+        any copy is open), after which this object no longer unlocks on exit."""
+        if self.fh is None:  # no flock here: nothing to hand over
+            return os.open(os.devnull, os.O_RDONLY)
+        fd = os.dup(self.fh)
+        os.close(self.fh)
+        self.fh = None
+        return fd
 
     def __exit__(self, *exc):
         if self.fh is not None:
             fcntl.flock(self.fh, fcntl.LOCK_UN)
             os.close(self.fh)
             self.fh = None
+
+
+def poll_background(info: CompileInfo, load: Callable[[Path], T]) -> tuple[T | None, CompileInfo]:
+    """For a library compiled in the background (``info.pending``): (the loaded library,
+    its info) once it is built and passes the cache's checks; (None, info) while it is
+    still being built; (None, info no longer pending, with the reason) when that build
+    left no valid library."""
+    library = info.library
+    meta = library.with_suffix(".json")
+    lock = _Lock(library.parent / f"{library.stem}.lock", wait=False)
+    with lock:
+        if not lock.held:
+            return None, info
+        if not any(_unsafe_file(p) for p in (library, meta)) and _valid(library, meta, info.key):
+            try:
+                loaded = load(library)
+            except RuntimeError as exc:
+                return None, replace(info, pending=False, reason=f"cannot load it: {exc}")
+            return loaded, replace(info, compiled=True, pending=False, reason="")
+    return None, replace(info, pending=False, reason="the background compile left no library")
 
 
 def compiled_nlpsol(
@@ -450,12 +595,15 @@ def compiled_nlpsol(
     flags: tuple[str, ...] | None = None,
     compiler: str | None = None,
     max_instructions: int | None = None,
+    background: bool = False,
 ) -> tuple[ca.Function, CompileInfo]:
     """An IPOPT solver for ``nlp`` running compiled C: from the cache when a valid library
     is there, else generated, compiled and cached. Falls back to the uncompiled solver (with
     ``CompileInfo.compiled`` False and the reason) when there is no C compiler or the build
     fails, or when the NLP is too large to compile in reasonable time
-    (``max_instructions``, default :data:`MAX_COMPILE_INSTRUCTIONS`)."""
+    (``max_instructions``, default :data:`MAX_COMPILE_INSTRUCTIONS`). With ``background``
+    the compiler runs detached and the uncompiled solver is returned meanwhile
+    (``CompileInfo.pending``: see :func:`poll_background`)."""
     start = time.perf_counter()
     flags = DEFAULT_FLAGS if flags is None else tuple(flags)
     if max_instructions is None:
@@ -465,7 +613,7 @@ def compiled_nlpsol(
     cc = compiler or find_compiler()
     uncompiled: ca.Function | None = None  # built once, for the size check and the fallback
 
-    def build(library: Path, meta: Path) -> str:
+    def build(library: Path, meta: Path, lock: _Lock | None) -> str:
         nonlocal uncompiled
         if cc is None:
             return "no C compiler found (set CC or install gcc)"
@@ -473,30 +621,48 @@ def compiled_nlpsol(
         size = _hessian_instructions(uncompiled)
         if size > max_instructions:
             return f"too large to compile ({size} Hessian instructions > {max_instructions})"
+        how = (
+            "in the background, solving uncompiled meanwhile (NBO_COMPILE=wait waits for it)"
+            if lock is not None
+            else "once"
+        )
         print(
-            f"nbo_casadi: compiling an NLP to C once ({size} Hessian instructions; cached"
+            f"nbo_casadi: compiling an NLP to C {how} ({size} Hessian instructions; cached"
             f" in {library.parent}; NBO_COMPILE=0 skips it) ...",
             file=sys.stderr,
             flush=True,
         )
-        _compile(uncompiled, name, library, meta, key, cc, flags)
-        return ""
+        _compile(uncompiled, name, library, meta, key, cc, flags, lock)
+        return BUILDING if lock is not None else ""
 
     solver, hit, rebuilt, library, reason = _through_cache(
-        directory, name, key, lambda path: ca.nlpsol(name, "ipopt", str(path), options), build
+        directory,
+        name,
+        key,
+        lambda path: ca.nlpsol(name, "ipopt", str(path), options),
+        build,
+        background,
     )
+    seconds = time.perf_counter() - start
     if solver is None:
         solver = uncompiled if uncompiled is not None else ca.nlpsol(name, "ipopt", nlp, options)
-        return solver, CompileInfo(
-            False, False, rebuilt, key, None, time.perf_counter() - start, reason
-        )
-    return solver, CompileInfo(True, hit, rebuilt, key, library, time.perf_counter() - start)
+        pending = reason in (BUILDING, BUILDING_ELSEWHERE)
+        return solver, CompileInfo(False, False, rebuilt, key, library, seconds, reason, pending)
+    return solver, CompileInfo(True, hit, rebuilt, key, library, seconds)
+
+
+def background_allowed() -> bool:
+    """Whether this process compiles in the background (``NBO_COMPILE``, and file locks to
+    hand over: POSIX)."""
+    return compile_mode() == "background" and fcntl is not None
 
 
 class LazySolver:
     """A solver that is created on its first call: compiled when :func:`compile_enabled`,
     else plain. Problems that are built but never solved (e.g. the world-frame problem of a
-    fast search, which solves in the agent frame) then never pay for a compilation.
+    fast search, which solves in the agent frame) then never pay for a compilation. While
+    its library is compiled in the background it solves uncompiled and looks for the
+    library every POLL_SECONDS, switching to it between two solves.
     Behaves like the ``casadi.Function`` it wraps (calls and attributes are forwarded)."""
 
     def __init__(self, name: str, nlp: dict, options: dict, compiled: bool | None = None):
@@ -504,18 +670,35 @@ class LazySolver:
         self.compiled = compile_enabled() if compiled is None else compiled
         self._solver: ca.Function | None = None
         self.info: CompileInfo | None = None
+        self._next_poll = 0.0
 
     @property
     def function(self) -> ca.Function:
         if self._solver is None:
             if self.compiled:
-                self._solver, self.info = compiled_nlpsol(self.name, self.nlp, self.options)
+                self._solver, self.info = compiled_nlpsol(
+                    self.name, self.nlp, self.options, background=background_allowed()
+                )
+                self._next_poll = time.monotonic() + POLL_SECONDS
             else:
                 self._solver = ca.nlpsol(self.name, "ipopt", self.nlp, self.options)
         return self._solver
 
+    def _poll(self) -> None:
+        """Switch to the library compiled in the background, once it is there."""
+        self._next_poll = time.monotonic() + POLL_SECONDS
+        loaded, self.info = poll_background(
+            self.info, lambda path: ca.nlpsol(self.name, "ipopt", str(path), self.options)
+        )
+        if loaded is not None:
+            self._solver = loaded
+
     def __call__(self, *args, **kwargs):
-        return self.function(*args, **kwargs)
+        solver = self.function
+        if self.info is not None and self.info.pending and time.monotonic() >= self._next_poll:
+            self._poll()
+            solver = self._solver
+        return solver(*args, **kwargs)
 
     def __getattr__(self, attr):
         if attr.startswith("_"):
@@ -531,19 +714,20 @@ class SolverVariant:
     def __init__(self, base, nlp: dict, options: dict):
         self.base, self.nlp, self.options = base, nlp, options
         self._solver: ca.Function | None = None
+        self._source: str | None = None  # the library it runs, None: uncompiled
 
     @property
     def function(self) -> ca.Function:
-        if self._solver is None:
-            source, name = self.nlp, self.base.name
-            if isinstance(self.base, LazySolver):
-                _ = self.base.function  # compiles or loads the library, once
-                info = self.base.info
-                if info is not None and info.compiled:
-                    source = str(info.library)
-            else:
-                name = self.base.name()
-            self._solver = ca.nlpsol(name, "ipopt", source, self.options)
+        library = None
+        if isinstance(self.base, LazySolver):
+            _ = self.base.function  # compiles or loads the library, once
+            info = self.base.info
+            if info is not None and info.compiled:
+                library = str(info.library)
+        if self._solver is None or library != self._source:  # first call, or base compiled
+            name = self.base.name if isinstance(self.base, LazySolver) else self.base.name()
+            source = self.nlp if library is None else library
+            self._solver, self._source = ca.nlpsol(name, "ipopt", source, self.options), library
         return self._solver
 
     def __call__(self, *args, **kwargs):

@@ -28,7 +28,14 @@ from dataclasses import replace as _replace
 import casadi as ca
 import numpy as np
 
-from .compile import LazySolver, compiled_function
+from .compile import (
+    POLL_SECONDS,
+    CompileInfo,
+    LazySolver,
+    background_allowed,
+    compiled_function,
+    poll_background,
+)
 from .nbo import (
     CommParams,
     CommSequence,
@@ -261,28 +268,64 @@ class AgentFrame:
         return plan
 
 
-_MAPS: dict[int, tuple[NBOProblem, ca.Function, dict[int, ca.Function]]] = {}
+@dataclass
+class _Objective:
+    """J(x, p) of one problem as the fast search scores with it: the solver's compiled
+    ``nlp_f`` (a nested NLP without slacks: its f is J), J compiled alone, or the SX
+    function while either is being compiled (``pending``), with its maps per batch size."""
+
+    problem: NBOProblem
+    fn: ca.Function
+    pending: CompileInfo | None = None  # J alone compiling in the background
+    waits_for_solver: bool = False  # the solver's library is compiling in the background
+    next_poll: float = 0.0
+    maps: dict[int, ca.Function] = field(default_factory=dict)
+
+
+_OBJECTIVES: dict[int, _Objective] = {}
+
+
+def _objective(problem: NBOProblem) -> _Objective:
+    fn, solver = problem.objective_fn, problem.solver
+    if not (isinstance(solver, LazySolver) and solver.compiled):  # compiling off
+        return _Objective(problem, fn)
+    _ = solver.function
+    if problem.n_x == len(problem.lbx):  # no lifted variables, no slacks: J is nlp_f
+        info = solver.info
+        if info is not None and info.compiled:
+            return _Objective(problem, ca.external("nlp_f", str(info.library)))
+        return _Objective(problem, fn, waits_for_solver=info is not None and info.pending)
+    # a lifted or separated NLP's f is not J: J compiled alone (seconds of gcc)
+    compiled, info = compiled_function(fn, background=background_allowed())
+    return _Objective(problem, compiled, pending=info if info.pending else None)
 
 
 def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
-    """J(x, p) evaluated for n parameter columns at one x (CasADi ``map``), cached."""
-    entry = _MAPS.get(id(problem))
-    if entry is None or entry[0] is not problem:
-        fn = problem.objective_fn
-        solver = problem.solver
-        if isinstance(solver, LazySolver) and solver.compiled:  # compiling on (default)
-            _ = solver.function
-            plain = problem.n_x == len(problem.lbx)  # no lifted variables, no slacks
-            if plain and solver.info is not None and solver.info.compiled:
-                fn = ca.external("nlp_f", str(solver.info.library))  # nested: J is nlp_f
-            else:  # a lifted or separated NLP's f is not J: J compiled alone (seconds of gcc)
-                fn, _info = compiled_function(fn)
-        entry = (problem, fn, {})
-        _MAPS[id(problem)] = entry
-    _, fn, maps = entry
-    if n not in maps:
-        maps[n] = fn.map(n)
-    return maps[n]
+    """J(x, p) evaluated for n parameter columns at one x (CasADi ``map``), cached; while
+    J's compiled code is being built, the SX function, looked at again every POLL_SECONDS."""
+    entry = _OBJECTIVES.get(id(problem))
+    if entry is None or entry.problem is not problem:
+        entry = _OBJECTIVES[id(problem)] = _objective(problem)
+        entry.next_poll = time.monotonic() + POLL_SECONDS
+    elif (entry.pending or entry.waits_for_solver) and time.monotonic() >= entry.next_poll:
+        entry.next_poll = time.monotonic() + POLL_SECONDS
+        if entry.waits_for_solver:
+            info = problem.solver.info
+            if info.compiled:
+                entry.fn, entry.maps = ca.external("nlp_f", str(info.library)), {}
+            entry.waits_for_solver = info.pending
+        else:
+            name = entry.fn.name()
+            loaded, entry.pending = poll_background(
+                entry.pending, lambda path: ca.external(name, str(path))
+            )
+            if loaded is not None:
+                entry.fn, entry.maps = loaded, {}
+            if not entry.pending.pending:
+                entry.pending = None
+    if n not in entry.maps:
+        entry.maps[n] = entry.fn.map(n)
+    return entry.maps[n]
 
 
 class SequenceScorer:

@@ -424,3 +424,79 @@ def test_safe_cache_folders_are_used(problem, cache, tmp_path, loads, monkeypatc
         _, info = cc.compiled_nlpsol("nbo", problem.nlp, problem.options, target, FLAGS)
     assert info.compiled and info.cache_hit
     assert [path for path, _ in loads] == [str(target / first.library.name)]
+
+
+def _wait_for(predicate, seconds: float = 240.0, step: float = 0.2):
+    import time
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return False
+
+
+@needs_compiler
+def test_background_compile_solves_uncompiled_then_loads_the_library(problem, params, tmp_path):
+    """In the background the first call returns the uncompiled solver at once; a detached
+    process builds the library (holding the key's lock), which is then loaded, gives the
+    uncompiled solution and is a cache hit for the next process."""
+    folder = tmp_path / "cache"
+    solver, info = cc.compiled_nlpsol(
+        "nbo", problem.nlp, problem.options, folder, FLAGS, background=True
+    )
+    assert info.pending and not info.compiled and info.reason == cc.BUILDING
+    assert solver.get_function("nlp_hess_l").class_name() == "SXFunction"
+    x_plain, f_plain = _solve(problem, solver, params)  # solves while gcc runs
+
+    def load(path):
+        return ca.nlpsol("nbo", "ipopt", str(path), problem.options)
+
+    found = {}
+
+    def built():
+        found["solver"], found["info"] = cc.poll_background(info, load)
+        return found["solver"] is not None or not found["info"].pending
+
+    assert _wait_for(built), "the background compile did not finish"
+    assert found["info"].compiled and found["solver"] is not None, found["info"].reason
+    x, f = _solve(problem, found["solver"], params)
+    assert f == pytest.approx(f_plain, rel=1e-12)
+    np.testing.assert_allclose(x, x_plain, atol=1e-9)
+    assert not [p for p in folder.iterdir() if p.name.startswith(".build_")]  # cleaned up
+    _, again = cc.compiled_nlpsol(
+        "nbo", problem.nlp, problem.options, folder, FLAGS, background=True
+    )
+    assert again.compiled and again.cache_hit
+
+
+@needs_compiler
+def test_a_lazy_solver_switches_to_the_background_library_between_solves(
+    problem, params, tmp_path, monkeypatch
+):
+    monkeypatch.setenv(cc.COMPILE_ENV, "1")  # the default: background
+    monkeypatch.setenv(cc.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setattr(cc, "DEFAULT_FLAGS", FLAGS)
+    monkeypatch.setattr(cc, "POLL_SECONDS", 0.0)
+    assert cc.compile_mode() == "background" and cc.background_allowed()
+    lazy = cc.LazySolver("nbo", problem.nlp, problem.options)
+    x_first, f_first = _solve(problem, lazy, params)
+    assert lazy.info.pending and not lazy.info.compiled
+
+    def switched():
+        _solve(problem, lazy, params)
+        return lazy.info.compiled
+
+    assert _wait_for(switched), lazy.info.reason
+    x, f = _solve(problem, lazy, params)
+    assert f == pytest.approx(f_first, rel=1e-12)
+    assert lazy.get_function("nlp_hess_l").class_name() != "SXFunction"
+
+
+def test_compile_modes(monkeypatch):
+    for value, mode in [("wait", "wait"), ("1", "background"), ("on", "background")]:
+        monkeypatch.setenv(cc.COMPILE_ENV, value)
+        assert cc.compile_mode() == mode and cc.compile_enabled()
+    monkeypatch.setenv(cc.COMPILE_ENV, "0")
+    assert cc.compile_mode() == "off" and not cc.background_allowed()

@@ -25,7 +25,9 @@ Sections (each can be skipped, see --help):
   ratios;
 - stress: the separation's stress set (``tools/stress_separation.py``): 200 generated scenes
   under every policy, violations and least distances per policy and start class;
-- run: wall time of ``nbo-solve scenarios/two_uav.yaml`` end to end, uncompiled and compiled.
+- run: wall time of ``nbo-solve scenarios/two_uav.yaml`` end to end: uncompiled, compiled
+  from a warm cache, and on an empty cache as on a fresh machine (compiling in the
+  background).
 
 Snapshots are the agents' views of real runs (driven by the fast search): own tracks, all
 UAV states, the history, the shifted previous plan as warm start.
@@ -129,7 +131,7 @@ def stats(runs) -> dict:
 
 def set_compile(on: bool) -> None:
     """Switch compiled NLPs for the builds that follow (builds are cached per process)."""
-    os.environ[cc.COMPILE_ENV] = "1" if on else "0"
+    os.environ[cc.COMPILE_ENV] = "wait" if on else "0"
     nbo._cached_build.cache_clear()
 
 
@@ -387,10 +389,30 @@ def bench_stress(scenes: int, steps: int, workers: int) -> dict:
     }
 
 
+def _wait_for_background_compiles(folder: Path, seconds: float = 600.0) -> float:
+    """Wait until no build is under way in cache ``folder`` (its ``.build_`` folders gone);
+    returns the seconds waited."""
+    t = time.perf_counter()
+    while any(p.name.startswith(".build_") for p in folder.iterdir()):
+        if time.perf_counter() - t > seconds:
+            break
+        time.sleep(0.5)
+    return time.perf_counter() - t
+
+
 def bench_run(compiled_too: bool) -> dict:
+    """Wall time of ``nbo-solve scenarios/two_uav.yaml``: uncompiled, compiled from a warm
+    cache and (``fresh``) on an empty cache as on a fresh machine, where the NLPs compile
+    in the background while the run solves uncompiled (after it, the time the compiler
+    still took)."""
     out = {}
-    for label, flag in [("uncompiled", "0"), ("compiled", "1")][: 2 if compiled_too else 1]:
+    runs = [("uncompiled", "0", None), ("compiled", "wait", None), ("fresh", "1", "empty")]
+    for label, flag, cache in runs[: 3 if compiled_too else 1]:
         env = {**os.environ, cc.COMPILE_ENV: flag}
+        empty = None
+        if cache == "empty":
+            empty = tempfile.TemporaryDirectory()
+            env[cc.CACHE_ENV] = empty.name
         with tempfile.TemporaryDirectory() as tmp:
             cmd = ["nbo-solve", str(SCENARIOS / "two_uav.yaml"), "--quiet", "--out", tmp]
             t = time.perf_counter()
@@ -407,6 +429,9 @@ def bench_run(compiled_too: bool) -> dict:
             "avg_location_error": metrics.get("avg_location_error"),
             "avg_comm_cost": metrics.get("avg_comm_cost"),
         }
+        if empty is not None:
+            out[label]["compile_after_run_s"] = _wait_for_background_compiles(Path(empty.name))
+            empty.cleanup()
         if proc.returncode != 0:  # say why, not just that it failed
             tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
             out[label]["error"] = tail[0]
@@ -615,12 +640,17 @@ def report(res: dict) -> str:
                 f"{v['wall_s']:.1f}",
                 v["returncode"],
                 "-" if v["decision_median_s"] is None else f"{1e3 * v['decision_median_s']:.1f}",
+                f"{v['compile_after_run_s']:.0f}" if "compile_after_run_s" in v else "",
             ]
             for k, v in res["run"].items()
         ]
         out += [
-            "\nnbo-solve scenarios/two_uav.yaml, end to end",
-            table(rows, ["solver", "wall s", "exit", "decision median ms"]),
+            "\nnbo-solve scenarios/two_uav.yaml, end to end (fresh: empty cache, compiling in"
+            " the background)",
+            table(
+                rows,
+                ["solver", "wall s", "exit", "decision median ms", "compiler after the run s"],
+            ),
         ]
     return "\n".join(out)
 

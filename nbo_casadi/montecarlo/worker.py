@@ -9,6 +9,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from ..compile import COMPILE_ENV
 from ..metrics import TIMING_KEYS
 from ..results import to_jsonable
 from ..scenario import parse_scenario
@@ -32,9 +33,13 @@ def code_version() -> str:
 
 
 def run_task(task: Task) -> dict:
-    """Simulate one run and return its JSON record. Builds the NLPs in this process."""
+    """Simulate one run and return its JSON record. Builds the NLPs in this process; unless
+    ``NBO_COMPILE`` says otherwise, a structure's first solve waits for its compiled library
+    (``wait``), so no run's numbers depend on when a background compile finished (compiled
+    and uncompiled solves agree to about 1e-8, not to the bit)."""
     from ..simulation import run
 
+    os.environ.setdefault(COMPILE_ENV, "wait")
     start = time.perf_counter()
     code = code_version()  # before the run imports anything more
     scenario = parse_scenario(task.scenario, task.source)
