@@ -12,6 +12,7 @@ another scenario without ``--force``; every file is written atomically.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -414,10 +415,15 @@ def _inspect_parser() -> argparse.ArgumentParser:
 
 
 def inspect_main(argv: list[str] | None = None) -> int:
-    """``nbo-inspect``: print (or --json) what is inside agent I's NLP at step K."""
+    """``nbo-inspect``: print (or --json) what is inside agent I's NLP at step K. Unless
+    ``NBO_COMPILE`` says otherwise it waits for a structure's compiled library, so that it
+    reports (and times) the solver later runs use."""
     import json
 
+    from .compile import COMPILE_ENV
+
     args = _inspect_parser().parse_args(argv)
+    os.environ.setdefault(COMPILE_ENV, "wait")
 
     def bad(msg: str) -> int:
         print(f"nbo-inspect: error: {msg}", file=sys.stderr)

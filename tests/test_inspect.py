@@ -407,7 +407,7 @@ def test_lifted_nlp_is_named_and_exported_with_its_lifted_start(tiny, tmp_path):
 def test_inspecting_a_compiled_solver_reports_and_exports_the_sx_nlp(tiny, tmp_path, monkeypatch):
     """Compiling is the default outside the test suite: nbo-inspect must then still count
     instructions, draw sparsity and export (from the same NLP's SX functions)."""
-    monkeypatch.setenv(cc.COMPILE_ENV, "1")
+    monkeypatch.setenv(cc.COMPILE_ENV, "wait")  # as nbo-inspect sets it
     monkeypatch.setenv(cc.CACHE_ENV, str(tmp_path / "cache"))
     monkeypatch.setattr(cc, "DEFAULT_FLAGS", ("-O0",))
     small = replace(tiny, **{"planner.horizon": 2})
