@@ -180,7 +180,21 @@ def summarize(step_log: Sequence[dict]) -> dict:
         "blended_decisions": sum(
             0.0 < (d.get("blend") or 1.0) < 1.0 for s in step_log for d in s["decisions"]
         ),
+        **_network_faults(step_log),
     }
+
+
+def _network_faults(step_log: Sequence[dict]) -> dict:
+    """``messages_lost`` with a loss probability (messages carry ``lost``), and
+    ``messages_dropped`` when an arrival was too old to fuse; absent otherwise, so a run on
+    a perfect network reports what it always did."""
+    out = {}
+    if any("lost" in m for s in step_log for m in s["messages"]):
+        out["messages_lost"] = sum(bool(m.get("lost")) for s in step_log for m in s["messages"])
+    dropped = sum(len(s.get("dropped_messages", ())) for s in step_log)
+    if dropped:
+        out["messages_dropped"] = dropped
+    return out
 
 
 TIMING_KEYS = ("seconds", "decision_time_median", "decision_time_p95", "wall_time")

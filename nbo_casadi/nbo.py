@@ -518,11 +518,16 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     # (module docstring) makes the intermediate a decision variable
     weights = [ca.reshape(P["comm_w"][:, k], N, L + 1) for k in range(H)]  # w[g, lag]
 
+    # a message sent at plan step k arrives at node k + 1 + d; the delay-aware belief books
+    # (1 - p) of it there (none after the horizon), the unaware one all of it at k + 1
+    delay = sc.delay_steps if sc.delay_aware else 0
+    keep = 1.0 - sc.loss_probability if sc.delay_aware else 1.0
+
     def belief(lift):
         traces = ca.SX.zeros(M, H)
         ectg = ca.SX.zeros(M, 1)
         sel_pos = []
-        for k, w in enumerate(weights):
+        for k, w in enumerate(weights[: max(H - delay, 0)]):  # the messages that arrive
             pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
             sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
         for m in range(M):
@@ -539,11 +544,17 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 for j in [0] if st.own_sensor_only else range(N):
                     Pm = covariance_update(Pm, R(target_xy(k + 1), pos(j, k + 1)), P["sense"][j])
                     Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
-                w = weights[k]
-                booked = ca.sum1(ca.sum2(w))
-                sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(k - lag) for lag in range(L + 1))
-                Pm = covariance_update(Pm, R(sel_tgt, sel_pos[k]), booked)
-                Pm = lift(Pm, f"P[{m}].message[{k}]")
+                sent = k - delay  # the plan step whose message arrives at node k + 1
+                if sent >= 0:
+                    w = weights[sent]
+                    booked = ca.sum1(ca.sum2(w))
+                    if keep != 1.0:
+                        booked = keep * booked
+                    sel_tgt = sum(
+                        ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1)
+                    )
+                    Pm = covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked)
+                    Pm = lift(Pm, f"P[{m}].message[{sent}]")
                 traces[m, k] = ca.trace(Pm)
             if sc.ectg != "none":  # what the end of the horizon leaves behind
                 ends = [pos(j, H) for j in range(N)]

@@ -10,6 +10,8 @@ CasADi import.
     xi_{k+1} = F xi_k,  P- = F P F^T + Q
     P+ = Kalman update of P- with R(xi_{k+1}, s^j_{k+1}) for each booked sensor j
     P+ = Kalman update of P+ with R(xi_{l_k}, s^{g_k}_{l_k})  if a message (g_k, l_k) is booked
+         (sent at plan step k, booked at node k + 1 + d with weight 1 - p: P+ - (1 - p) K H P+;
+         the delay-unaware planner books it at k + 1 in full)
     J  = sum_k [ sum_m Tr P+_{m,k+1} + beta alpha D_k ] + sum_m ECTG_m
     ECTG_m = w sum_{j=1}^{n_m} Tr(predicted P+_{m,H} after j steps)   (planner.ectg: own, team)
 
@@ -134,6 +136,8 @@ def nbo_cost(
         else dijkstra_length(traj[k, :, 0:2], agent, sequence[k][0], sc.comm_range)
         for k in range(horizon)
     ]
+    delay = sc.delay_steps if sc.delay_aware else 0
+    keep = 1.0 - sc.loss_probability if sc.delay_aware else 1.0
     trace_terms = np.zeros((len(track_means), horizon))
     end_means, end_covs = [], []  # nominal target mean and covariance at the horizon's end
     for m in range(len(track_means)):
@@ -151,9 +155,11 @@ def nbo_cost(
             for j in range(len(uav_states)):
                 if sense[j]:
                     P = kalman_cov(P, R(tgt_xy(k + 1), uav_xy(j, k + 1)))
-            if sequence[k] is not None and lengths[k] is not None:
-                g, lag = sequence[k]
-                P = kalman_cov(P, R(tgt_xy(k - lag), uav_xy(g, k - lag)))
+            sent = k - delay  # the plan step whose message arrives at node k + 1
+            if sent >= 0 and sequence[sent] is not None and lengths[sent] is not None:
+                g, lag = sequence[sent]
+                updated = kalman_cov(P, R(tgt_xy(sent - lag), uav_xy(g, sent - lag)))
+                P = P - keep * (P - updated)  # expected over arrival: (1 - p) of the update
             trace_terms[m, k] = np.trace(P)
         end_covs.append(P)
     comm_terms = np.zeros(horizon)

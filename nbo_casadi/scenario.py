@@ -73,6 +73,9 @@ POLICIES = ("nbo", "greedy", "fixed", "centralized")
 LIFTED_FROM_SENSOR_PAIRS = 12  # solver.formulation auto: N M from which the NLP is lifted
 SEARCHES = ("exhaustive", "fast")
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
+# network.delay_steps up to which late observations are fused exactly (the tracker's buffer
+# holds L + 2 + d steps)
+MAX_DELAY_STEPS = 10
 
 SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
     "name": (str, "scenario", None, "label used in outputs"),
@@ -104,6 +107,12 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         0.1,
         _within(0.0, 1e6),
         "w: weight of the cost-to-go term, [0, 1e6] (0.1: docs/reproduction.md)",
+    ),
+    "planner.delay_aware": (
+        bool,
+        True,
+        None,
+        "book a message at its arrival step, (1 - p) of it (false: next step, all of it)",
     ),
     "uav.speed_min": (float, 10.0, _within(0.1, 1e3), "Vmin [m/s], [0.1, 1e3]"),
     "uav.speed_max": (float, 30.0, _within(0.1, 1e3), "Vmax [m/s], [0.1, 1e3], > Vmin"),
@@ -143,6 +152,19 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         1.0e4,
         _within(0.0, 1e9, lo_open=True),
         "D when no path exists [m], (0, 1e9]",
+    ),
+    "network.delay_steps": (
+        int,
+        0,
+        _within(0, MAX_DELAY_STEPS),
+        f"d [steps]: a message sent at k is fused at k + 1 + d, [0, {MAX_DELAY_STEPS}] (the"
+        " tracker's buffer)",
+    ),
+    "network.loss_probability": (
+        float,
+        0.0,
+        _within(0.0, 1.0),
+        "p: each message is lost with this probability, independently, [0, 1]",
     ),
     "prior.position_var": (
         float,
@@ -249,6 +271,9 @@ class Scenario:
     ectg: str = "none"
     ectg_weight: float = 0.1
     min_separation: float = 0.0  # s [m]: least distance of any two UAVs in a plan, 0 = off
+    delay_steps: int = 0  # d: a message sent at k is fused at k + 1 + d
+    loss_probability: float = 0.0  # p: each message lost independently
+    delay_aware: bool = True  # the planner books d and p (else: next step, in full)
     ospa_order: float = 2.0  # p of the GOSPA / OSPA metrics (nbo_casadi.metrics)
     ospa_cutoff: float = 100.0  # c [m] of the GOSPA / OSPA metrics
     source: str = field(default="<memory>", compare=False)
@@ -280,6 +305,9 @@ class Scenario:
             self.no_path_cost,
             self.solver,
             self.ectg,
+            self.delay_steps,
+            self.loss_probability,
+            self.delay_aware,
             self.ectg_weight,
             self.min_separation,
         )
@@ -518,6 +546,9 @@ def parse_scenario(
         ectg=r["planner.ectg"],
         ectg_weight=r["planner.ectg_weight"],
         min_separation=r["uav.min_separation"],
+        delay_steps=r["network.delay_steps"],
+        loss_probability=r["network.loss_probability"],
+        delay_aware=r["planner.delay_aware"],
         ospa_order=r["metrics.ospa_order"],
         ospa_cutoff=r["metrics.ospa_cutoff"],
         source=source,

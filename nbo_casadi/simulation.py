@@ -252,9 +252,11 @@ class RunState:
     Q: np.ndarray
     world: World
     agents: list[Agent]
-    inbox: list[list[Observation]]  # messages to be fused by each agent at the next step
+    # messages on their way: (arrival step, receiver, observation), fused at arrival
+    in_flight: list[tuple[int, int, Observation]] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)  # or a results.StepLog (anything appendable)
     step: int = 0
+    dropped: list[dict] = field(default_factory=list)  # this step's messages too old to fuse
 
 
 def start(
@@ -264,7 +266,9 @@ def start(
     planner: Planner | None = None,
     log=None,
 ) -> RunState:
-    """A run at step 0: truth, a common prior drawn from N(truth, P0), empty inboxes."""
+    """A run at step 0: truth, a common prior drawn from N(truth, P0), no message on its way.
+    Each tracker keeps L + 2 + d steps: an observation sent at its latest, L steps old,
+    arrives d + 1 steps after sending and is still fused exactly."""
     s = scenario
     seed = s.seed if seed is None else seed
     rng = np.random.default_rng(seed)
@@ -279,30 +283,55 @@ def start(
     agents = [
         Agent(
             i,
-            Tracker(prior_mean, np.repeat(P0[None], s.n_targets, 0), F, Q, window=s.history + 2),
+            Tracker(
+                prior_mean,
+                np.repeat(P0[None], s.n_targets, 0),
+                F,
+                Q,
+                window=s.history + 2 + s.delay_steps,
+            ),
             deque(maxlen=s.history + 1),
         )
         for i in range(s.n_uavs)
     ]
-    state = RunState(s, seed, planner, rng, F, Q, world, agents, [[] for _ in agents])
+    state = RunState(s, seed, planner, rng, F, Q, world, agents)
     if log is not None:
         state.log = log
     return state
 
 
 def sense_and_track(state: RunState) -> list[Observation]:
-    """Steps 1-2: every UAV measures; every agent fuses its own observation and its inbox."""
+    """Steps 1-2: every UAV measures; every agent fuses its own observation and the messages
+    that arrive now (an observation older than its tracker's window is dropped, and
+    logged in the step's ``dropped_messages``; with the window of :func:`start` none is)."""
     s, world, k = state.scenario, state.world, state.step
     observations = [
         observe(s, k, a.index, world.uav_states[a.index], world.target_states, state.rng)
         for a in state.agents
     ]
+    arriving = [m for m in state.in_flight if m[0] == k]
+    state.in_flight = [m for m in state.in_flight if m[0] != k]
+    state.dropped = []
     for a in state.agents:
         a.observations.append(observations[a.index])
         if state.planner.fuse_all:
             fused = observations
         else:
-            fused = [observations[a.index]] + state.inbox[a.index]
+            fused = [observations[a.index]]
+            for _, receiver, obs in arriving:
+                if receiver != a.index:
+                    continue
+                if obs.step < k - a.tracker.window + 1:
+                    state.dropped.append(
+                        {
+                            "sender": obs.sensor,
+                            "receiver": receiver,
+                            "observation_step": obs.step,
+                            "why": f"older than the tracker's {a.tracker.window}-step window",
+                        }
+                    )
+                    continue
+                fused.append(obs)
         a.tracker.advance(k, fused)
     return observations
 
@@ -319,15 +348,23 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     s, world, agents, k = state.scenario, state.world, state.agents, state.step
     positions = world.uav_states[:, 0:2].copy()
     means = np.array([a.tracker.means for a in agents])  # (A, M, 4) every agent's estimates
-    state.inbox = [[] for _ in agents]
     messages = []
     for a, d in zip(agents, decisions, strict=True):
         a.previous_plan = d.memory
         entry, obs = deliver(agents, a.index, d.message, positions, s)
         if entry is not None:
             messages.append(entry)
-        if obs is not None:
-            state.inbox[entry["receiver"]].append(obs)
+        if obs is None:
+            continue
+        if s.loss_probability > 0:  # drawn only then: without loss the run's draws are as before
+            entry["lost"] = bool(state.rng.random() < s.loss_probability)
+            if entry["lost"]:  # sent and paid for, never received
+                entry["delivered"] = False
+                continue
+        arrival = k + 1 + s.delay_steps
+        if s.delay_steps:
+            entry["arrival_step"] = arrival
+        state.in_flight.append((arrival, entry["receiver"], obs))
     record = {
         "step": k,
         "uavs": world.uav_states.tolist(),
@@ -341,6 +378,7 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
             for a in agents
         ],
         "messages": messages,
+        **({"dropped_messages": state.dropped} if state.dropped else {}),
         "decisions": [decision_record(a.index, d) for a, d in zip(agents, decisions, strict=True)],
         "location_error": location_error(world.target_states, means),
         "comm_cost": float(sum(m["path_cost"] for m in messages)),

@@ -88,6 +88,11 @@ class Tracker:
         return self._records[-1].step
 
     @property
+    def window(self) -> int:
+        """How many steps the filter keeps: observations that old or newer are fused exactly."""
+        return self._records.maxlen
+
+    @property
     def means(self) -> np.ndarray:
         """Posterior means (M, 4) at the current step."""
         return self._records[-1].x_post

@@ -95,6 +95,12 @@ BAD = [
     ({"targets": DELETE}, "targets"),
     ({"uav.bank_max_deg": 95.0}, "uav.bank_max_deg"),
     ({"sensor.bearing_std": 0.0}, "sensor.bearing_std"),
+    ({"network.delay_steps": -1}, "network.delay_steps"),
+    ({"network.delay_steps": 11}, "network.delay_steps"),  # beyond the tracker's buffer
+    ({"network.delay_steps": 1.5}, "network.delay_steps"),
+    ({"network.loss_probability": 1.2}, "network.loss_probability"),
+    ({"network.loss_probability": -0.1}, "network.loss_probability"),
+    ({"planner.delay_aware": "yes"}, "planner.delay_aware"),
 ]
 
 

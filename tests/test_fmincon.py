@@ -60,10 +60,15 @@ def test_reference_does_not_import_casadi():
 
 
 # ----- objective equality --------------------------------------------------------------------
-@pytest.mark.parametrize("which, history", [("tiny", 0), ("three", 1)])
-def test_objective_equals_reference_at_random_controls(which, history, tiny, three_uav):
+LATE = {"network.delay_steps": 1, "network.loss_probability": 0.3}
+
+
+@pytest.mark.parametrize(
+    "which, history, faults", [("tiny", 0, {}), ("three", 1, {}), ("three", 1, LATE)]
+)
+def test_objective_equals_reference_at_random_controls(which, history, faults, tiny, three_uav):
     sc = tiny if which == "tiny" else replace(three_uav, **{"planner.horizon": 3})
-    sc = replace(sc, **{"planner.history": history, "planner.beta": 3.0})
+    sc = replace(sc, **{"planner.history": history, "planner.beta": 3.0, **faults})
     st = structure_of(sc)
     problem = build_problem(sc, st)
     rng = np.random.default_rng(11 + history)
@@ -225,6 +230,11 @@ def test_ipopt_no_worse_than_slsqp_three_uav_with_history(three_uav):
 OBJECTIVES = [
     pytest.param({"planner.ectg": "none"}, id="eq6"),
     pytest.param({"planner.ectg": "team"}, id="ectg-team"),
+    # delayed and lost messages: booked a step later, 0.7 of each
+    pytest.param(
+        {"planner.ectg": "team", "network.delay_steps": 1, "network.loss_probability": 0.3},
+        id="ectg-team-late",
+    ),
 ]
 
 # three_uav with the outer UAVs 2000 m apart (comm range 1500 m, at most ~340 m closer within

@@ -71,18 +71,22 @@ def shooting_x(problem, s0, controls):
     return problem.pack_x(controls, states)
 
 
-CASES = [  # (N, M, H, L, which scenario)
-    (2, 2, 6, 0, "two"),
-    (2, 2, 4, 1, "two"),
-    (3, 2, 4, 1, "three"),
-    (3, 1, 3, 2, "three"),
+DELAYED = {"network.delay_steps": 1, "network.loss_probability": 0.2}
+CASES = [  # (N, M, H, L, which scenario, network faults)
+    (2, 2, 6, 0, "two", {}),
+    (2, 2, 4, 1, "two", {}),
+    (3, 2, 4, 1, "three", {}),
+    (3, 1, 3, 2, "three", {}),
+    (2, 2, 4, 1, "two", DELAYED),  # booked a step later, 0.8 of it
+    (3, 2, 5, 1, "three", {"network.delay_steps": 2, "network.loss_probability": 0.5}),
+    (2, 2, 4, 1, "two", {**DELAYED, "planner.delay_aware": False}),  # booked as if perfect
 ]
 
 
-@pytest.mark.parametrize("N,M,H,L,base", CASES)
-def test_objective_equals_numpy_reference(N, M, H, L, base, two_uav, three_uav):
+@pytest.mark.parametrize("N,M,H,L,base,faults", CASES)
+def test_objective_equals_numpy_reference(N, M, H, L, base, faults, two_uav, three_uav):
     sc = two_uav if base == "two" else three_uav
-    sc = replace(sc, **{"planner.history": L, "network.comm_range": 700.0})
+    sc = replace(sc, **{"planner.history": L, "network.comm_range": 700.0, **faults})
     problem = build_problem(sc, ProblemStructure(N, M, H, L))
     rng = np.random.default_rng(N * 100 + H * 10 + L)
     checked = 0

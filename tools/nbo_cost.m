@@ -8,7 +8,8 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
   %   s_{k+1}  = kin(s_k, a_k),  V' = min(max(V + f T, Vmin), Vmax)  (clip in the simulation)
   %   xi_{k+1} = F xi_k,  P- = F P F' + Q
   %   P+ = update(P-, R(xi_{k+1}, s^j_{k+1})) for each booked sensor j
-  %   P+ = update(P+, R(xi_{l_k}, s^{g_k}_{l_k})) if a message (g_k, l_k) has a path
+  %   P+ = update(P+, R(xi_{l_k}, s^{g_k}_{l_k})) if a message (g_k, l_k) has a path: booked
+  %        at node k + 1 + d.delay, d.keep = 1 - p of it (P+ - keep (P+ - update(P+)))
   %   J  = sum_k [ sum_m trace(P+_{m,k+1}) + beta alpha D_k ] + sum_m ECTG_m
   %   ECTG_m = w sum_{j=1}^{n_m} trace(F^j P+_{m,H} F^j' + Q(jT))  (d.ectg_weight = w;
   %   n_m the soft-minimum UAV-to-target distance at node H over Vmax T; real n_m through
@@ -78,15 +79,19 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
           P = kupdate (P, sensor_cov (xi(k + 1, 1:2), uav_xy (traj, d, j, k), d), Hm);
         end
       end
-      g = d.sequence(k, 1);  lag = d.sequence(k, 2);
-      if g != 0 && ! isnan (lengths(k))
-        n = k - 1 - lag;                % node of the booked observation
-        if n < 0
-          txy = reshape (d.track_history(L + n + 1, m, :), 1, 2);
-        else
-          txy = xi(n + 1, 1:2);
+      sent = k - d.delay;               % the plan step whose message arrives now
+      if sent >= 1
+        g = d.sequence(sent, 1);  lag = d.sequence(sent, 2);
+        if g != 0 && ! isnan (lengths(sent))
+          n = sent - 1 - lag;           % node of the booked observation
+          if n < 0
+            txy = reshape (d.track_history(L + n + 1, m, :), 1, 2);
+          else
+            txy = xi(n + 1, 1:2);
+          end
+          Pu = kupdate (P, sensor_cov (txy, uav_xy (traj, d, g, n), d), Hm);
+          P = P - d.keep * (P - Pu);    % (1 - p) of the update: expected over arrival
         end
-        P = kupdate (P, sensor_cov (txy, uav_xy (traj, d, g, n), d), Hm);
       end
       trace_terms(m, k) = trace (P);
     end
