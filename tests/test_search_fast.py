@@ -8,6 +8,7 @@ on hand-built cases with one clearly best sequence return exactly exhaustive's p
 
 from __future__ import annotations
 
+import inspect
 import itertools
 
 import numpy as np
@@ -189,6 +190,7 @@ def test_explore_margin_only_cuts_runner_up_solves(scene):
         m: fast_search(problem, inputs, 1, 3, x0, explore_margin=m) for m in (0.0, 0.02, np.inf)
     }
     assert plans[0.0].n_candidates <= plans[0.02].n_candidates <= plans[np.inf].n_candidates
-    assert plans[np.inf].n_candidates == 5
+    default_budget = inspect.signature(fast_search).parameters["max_solves"].default
+    assert plans[np.inf].n_candidates == default_budget == 4
     for plan in plans.values():
         assert plan.cost <= exact.cost * (1 + GAP) + 1e-9
