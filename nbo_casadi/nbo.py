@@ -519,15 +519,17 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     weights = [ca.reshape(P["comm_w"][:, k], N, L + 1) for k in range(H)]  # w[g, lag]
 
     # a message sent at plan step k arrives at node k + 1 + d; the delay-aware belief books
-    # (1 - p) of it there (none after the horizon), the unaware one all of it at k + 1
+    # (1 - p) of it there, or, arriving after the horizon, in the covariance the cost-to-go
+    # starts from; the unaware one books all of it at k + 1
     delay = sc.delay_steps if sc.delay_aware else 0
     keep = 1.0 - sc.loss_probability if sc.delay_aware else 1.0
+    booked_in_stages = max(H - delay, 0)  # messages of plan steps 0 .. this - 1
 
     def belief(lift):
         traces = ca.SX.zeros(M, H)
         ectg = ca.SX.zeros(M, 1)
         sel_pos = []
-        for k, w in enumerate(weights[: max(H - delay, 0)]):  # the messages that arrive
+        for k, w in enumerate(weights[: H if sc.ectg != "none" else booked_in_stages]):
             pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
             sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
         for m in range(M):
@@ -538,6 +540,15 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             def target_xy(n, m=m, xi=xi):
                 return P["hist_xi"][:, (L + n) * M + m] if n < 0 else xi[n][0:2]
 
+            def message(Pm, sent, name, target_xy=target_xy):
+                """(1 - p) of the update by the message of plan step ``sent``."""
+                w = weights[sent]
+                booked = ca.sum1(ca.sum2(w))
+                if keep != 1.0:
+                    booked = keep * booked
+                sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
+                return lift(covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked), name)
+
             Pm = ca.reshape(P["P0"][:, m], 4, 4)
             for k in range(H):
                 Pm = ca.mtimes([F, Pm, F.T]) + Q
@@ -546,17 +557,11 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                     Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
                 sent = k - delay  # the plan step whose message arrives at node k + 1
                 if sent >= 0:
-                    w = weights[sent]
-                    booked = ca.sum1(ca.sum2(w))
-                    if keep != 1.0:
-                        booked = keep * booked
-                    sel_tgt = sum(
-                        ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1)
-                    )
-                    Pm = covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked)
-                    Pm = lift(Pm, f"P[{m}].message[{sent}]")
+                    Pm = message(Pm, sent, f"P[{m}].message[{sent}]")
                 traces[m, k] = ca.trace(Pm)
             if sc.ectg != "none":  # what the end of the horizon leaves behind
+                for sent in range(booked_in_stages, H):  # arriving after the horizon
+                    Pm = message(Pm, sent, f"P[{m}].late_message[{sent}]")
                 ends = [pos(j, H) for j in range(N)]
                 counted = P["sense"] if sc.ectg == "own" else None
                 if sc.ectg == "own" and st.own_sensor_only:

@@ -10,8 +10,9 @@ CasADi import.
     xi_{k+1} = F xi_k,  P- = F P F^T + Q
     P+ = Kalman update of P- with R(xi_{k+1}, s^j_{k+1}) for each booked sensor j
     P+ = Kalman update of P+ with R(xi_{l_k}, s^{g_k}_{l_k})  if a message (g_k, l_k) is booked
-         (sent at plan step k, booked at node k + 1 + d with weight 1 - p: P+ - (1 - p) K H P+;
-         the delay-unaware planner books it at k + 1 in full)
+         (sent at plan step k, booked at node k + 1 + d with weight 1 - p: P+ - (1 - p) K H P+,
+         or after the horizon in the end covariance of the ECTG; the delay-unaware planner
+         books it at k + 1 in full)
     J  = sum_k [ sum_m Tr P+_{m,k+1} + beta alpha D_k ] + sum_m ECTG_m
     ECTG_m = w sum_{j=1}^{n_m} Tr(predicted P+_{m,H} after j steps)   (planner.ectg: own, team)
 
@@ -150,17 +151,25 @@ def nbo_cost(
 
         P = np.asarray(track_covs[m], float)
         end_means.append(xi[horizon])
+
+        def booked(P, sent, tgt_xy=tgt_xy):
+            """P after (1 - p) of the update by the message of plan step ``sent``, if any."""
+            if sequence[sent] is None or lengths[sent] is None:
+                return P
+            g, lag = sequence[sent]
+            updated = kalman_cov(P, R(tgt_xy(sent - lag), uav_xy(g, sent - lag)))
+            return P - keep * (P - updated)  # expected over arrival
+
         for k in range(horizon):
             P = F @ P @ F.T + Q
             for j in range(len(uav_states)):
                 if sense[j]:
                     P = kalman_cov(P, R(tgt_xy(k + 1), uav_xy(j, k + 1)))
-            sent = k - delay  # the plan step whose message arrives at node k + 1
-            if sent >= 0 and sequence[sent] is not None and lengths[sent] is not None:
-                g, lag = sequence[sent]
-                updated = kalman_cov(P, R(tgt_xy(sent - lag), uav_xy(g, sent - lag)))
-                P = P - keep * (P - updated)  # expected over arrival: (1 - p) of the update
+            if k - delay >= 0:  # the message of plan step k - delay arrives at node k + 1
+                P = booked(P, k - delay)
             trace_terms[m, k] = np.trace(P)
+        for sent in range(max(horizon - delay, 0), horizon):  # arriving after the horizon:
+            P = booked(P, sent)  # in the covariance the cost-to-go starts from
         end_covs.append(P)
     comm_terms = np.zeros(horizon)
     for k in range(horizon):

@@ -246,8 +246,8 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
 
     out, small = tmp_path / "paper", tmp_path / "figures"
     argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "2", "--horizon", "2"]
-    argv += ["--workers", "1", "--quiet"]
-    assert main([*argv, "--figures", str(small)]) == 0
+    argv += ["--workers", "1", "--quiet", "--only", "trajectories,paper,tradeoff,sensitivity"]
+    assert main([*argv, "--figures", str(small)]) == 0  # the network study: the next test
     summary = json.loads((out / "summary.json").read_text())
     for name in summary["figures"].values():
         assert (out / name).stat().st_size > 0
@@ -298,6 +298,7 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
     assert sum(again["runs_computed"].values()) == 0
     assert again["claims"] == summary["claims"] and again["targets"] == summary["targets"]
     # a subset: its cells are the same cells, so nothing is run again
+    argv = argv[:-2]
     assert main([*argv, "--only", "tradeoff"]) == 0
     part = json.loads((out / "summary.json").read_text())
     assert sum(part["runs_computed"].values()) == 0
@@ -305,6 +306,44 @@ def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_pa
     assert part["claims"] == [] and [t["target"][:5] for t in part["targets"]] == ["Fig 9"]
     assert main([*argv, "--only", "paper,nonsense"]) == 2
     assert main([*argv, "--only", "tradeoff", "--tradeoff-runs", "1"]) == 2
+
+
+def test_network_study_writes_its_figures_and_paired_numbers(tmp_path, monkeypatch):
+    """The delayed and lost messages study end to end, on a smaller grid (d in {0, 2}, p in
+    {0, 0.5}, the d = 2 trade-off at two betas): its cells run with their network keys, and
+    the summary has every policy's row, the awareness and reference comparisons and both
+    trade-off curves, and the figures exist."""
+    from nbo_casadi.reproduction import main
+    from nbo_casadi.reproduction import network_study as ns
+
+    monkeypatch.setattr(ns, "NETWORK_DELAYS", (0, 2))
+    monkeypatch.setattr(ns, "NETWORK_LOSSES", (0.0, 0.5))
+    monkeypatch.setattr(ns, "TRADEOFF_BETAS", (1, 50))
+    out = tmp_path / "net"
+    argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "4", "--horizon", "2"]
+    assert main([*argv, "--workers", "1", "--quiet", "--only", "network"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    net = summary["network"]
+    assert net["runs"] == 2 and set(net["scenes"]) == {"two_uav", "three_uav"}
+    for scene, res in net["scenes"].items():
+        keys = {(r["policy"], r["delay"], r["loss"]) for r in res["grid"]}
+        assert keys == {(p, d, x) for p in ns.POLICIES for d in (0, 2) for x in (0.0, 0.5)}
+        assert all(r["runs"] == 2 and r["error"] > 0 for r in res["grid"])
+        assert [(a["delay"], a["loss"]) for a in res["awareness"]] == [(0, 0.5), (2, 0.0), (2, 0.5)]
+        assert all(a["error"]["runs"] == 2 for a in res["awareness"])
+        assert len(res["versus"]) == 8  # aware nbo against fixed and greedy in every cell
+        curves = res["tradeoff"]["curves"]
+        assert set(curves) == {"d=0", "d=2 aware", "d=2 unaware"}
+        assert all([p["beta"] for p in c] == [1, 50] for c in curves.values())
+        assert (out / f"network_{scene}.png").stat().st_size > 0
+        assert (out / f"network_tradeoff_{scene}.png").stat().st_size > 0
+    # the runs really had late and lost messages: the lossy cells count their losses
+    records = [json.loads(line) for line in (out / "two_uav" / "results.jsonl").open()]
+    lossy = [r for r in records if r["overrides"].get("network.loss_probability") == 0.5]
+    assert lossy and sum(r["metrics"].get("messages_lost", 0) for r in lossy) > 0
+    late = [r for r in records if r["overrides"].get("network.delay_steps") == 2]
+    assert late and all(r["status"] == "ok" for r in late)
+    assert "## Delayed and lost messages" in (out / "summary.md").read_text()
 
 
 def test_reproduce_paper_run_counts_scale_the_papers_and_take_ours_outright():

@@ -139,7 +139,7 @@ def test_a_perfect_network_gives_the_results_of_the_model_without_one():
     assert "messages_lost" not in result.metrics and "messages_dropped" not in result.metrics
 
 
-def _one_message_case(faults, horizon=2):
+def _one_message_case(faults, horizon=2, ectg="none"):
     """The world-frame NLP of two_uav (agent 0) and inputs with one target."""
     sc = load_scenario(
         SCENARIOS / "two_uav.yaml",
@@ -149,7 +149,7 @@ def _one_message_case(faults, horizon=2):
     data["targets"], data["n_targets"] = data["targets"][:1], 1
     from nbo_casadi.scenario import parse_scenario
 
-    sc = parse_scenario({**data, "planner": {**data["planner"], "ectg": "none"}}, "one")
+    sc = parse_scenario({**data, "planner": {**data["planner"], "ectg": ectg}}, "one")
     problem = build_problem(sc, ProblemStructure(2, 1, horizon, 0))
     uavs = np.array([[-100.0, -300.0, 20.0, np.pi / 2], [100.0, -300.0, 20.0, np.pi / 2]])
     inputs = PlanInputs(
@@ -207,6 +207,18 @@ def test_the_aware_planner_books_nothing_for_a_message_arriving_after_the_horizo
     np.testing.assert_allclose(late, silent, rtol=1e-12)
     assert early[0, 0] == pytest.approx(silent[0, 0], rel=1e-12)  # not yet at node 1
     assert early[0, 1] < silent[0, 1]  # at node 2
+    # the cost-to-go counts the late message: its update lowers the covariance it starts from
+    _, problem_e, inputs_e = _one_message_case({"network.delay_steps": 1}, ectg="team")
+    ectg = {}
+    for name, seq in (("silent", (None, None)), ("late", (None, (1, 0)))):
+        comm = CommParams.none(problem_e.structure)
+        if seq[1] is not None:
+            comm.weights[1, 1, 0], comm.link_use[1, 0] = 1.0, 1.0
+        x = problem_e.initial_guess(inputs_e.uav_states, None)
+        terms = problem_e.terms(x, problem_e.pack_params(inputs_e, comm))
+        ectg[name] = (np.asarray(terms.trace), float(np.sum(terms.ectg)))
+    np.testing.assert_allclose(ectg["late"][0], ectg["silent"][0], rtol=1e-12)
+    assert ectg["late"][1] < ectg["silent"][1]
     # the unaware planner books the same message at the next step, in full
     sc_u, problem_u, inputs_u = _one_message_case(
         {"network.delay_steps": 1, "planner.delay_aware": False}

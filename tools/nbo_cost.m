@@ -9,7 +9,8 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
   %   xi_{k+1} = F xi_k,  P- = F P F' + Q
   %   P+ = update(P-, R(xi_{k+1}, s^j_{k+1})) for each booked sensor j
   %   P+ = update(P+, R(xi_{l_k}, s^{g_k}_{l_k})) if a message (g_k, l_k) has a path: booked
-  %        at node k + 1 + d.delay, d.keep = 1 - p of it (P+ - keep (P+ - update(P+)))
+  %        at node k + 1 + d.delay, d.keep = 1 - p of it (P+ - keep (P+ - update(P+))); after
+  %        the horizon in the end covariance the ECTG starts from
   %   J  = sum_k [ sum_m trace(P+_{m,k+1}) + beta alpha D_k ] + sum_m ECTG_m
   %   ECTG_m = w sum_{j=1}^{n_m} trace(F^j P+_{m,H} F^j' + Q(jT))  (d.ectg_weight = w;
   %   n_m the soft-minimum UAV-to-target distance at node H over Vmax T; real n_m through
@@ -81,21 +82,14 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
       end
       sent = k - d.delay;               % the plan step whose message arrives now
       if sent >= 1
-        g = d.sequence(sent, 1);  lag = d.sequence(sent, 2);
-        if g != 0 && ! isnan (lengths(sent))
-          n = sent - 1 - lag;           % node of the booked observation
-          if n < 0
-            txy = reshape (d.track_history(L + n + 1, m, :), 1, 2);
-          else
-            txy = xi(n + 1, 1:2);
-          end
-          Pu = kupdate (P, sensor_cov (txy, uav_xy (traj, d, g, n), d), Hm);
-          P = P - d.keep * (P - Pu);    % (1 - p) of the update: expected over arrival
-        end
+        P = booked (P, sent, m, xi, traj, lengths, d, Hm);
       end
       trace_terms(m, k) = trace (P);
     end
     if d.ectg_weight > 0
+      for sent = max (H - d.delay, 0) + 1:H   % arriving after the horizon: in the ECTG's P
+        P = booked (P, sent, m, xi, traj, lengths, d, Hm);
+      end
       ectg_terms(m) = d.ectg_weight * travel_ectg (P, xi(H + 1, 1:2), traj, H, T, Q, F, d);
     end
   end
@@ -110,6 +104,21 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
     end
   end
   J = sum (trace_terms(:)) + sum (comm_terms) + sum (ectg_terms);
+end
+
+function P = booked (P, sent, m, xi, traj, lengths, d, Hm)
+  % d.keep = 1 - p of the update by the message of plan step sent (1-based), if it has one
+  g = d.sequence(sent, 1);  lag = d.sequence(sent, 2);
+  if g != 0 && ! isnan (lengths(sent))
+    n = sent - 1 - lag;                 % node of the booked observation
+    if n < 0
+      txy = reshape (d.track_history(d.L + n + 1, m, :), 1, 2);
+    else
+      txy = xi(n + 1, 1:2);
+    end
+    Pu = kupdate (P, sensor_cov (txy, uav_xy (traj, d, g, n), d), Hm);
+    P = P - d.keep * (P - Pu);          % expected over arrival
+  end
 end
 
 function c = travel_ectg (P, txy, traj, H, T, Q, F, d)

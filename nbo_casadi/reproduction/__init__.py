@@ -13,6 +13,8 @@ The parts, one concept each:
 - :mod:`.verdicts` -- the verdict on each claim of the paper, PASS/FAIL on each target, the
   sensitivity table;
 - :mod:`.figures` -- the trajectory, cumulative-frequency and trade-off figures;
+- :mod:`.network_study` -- the delayed and lost messages study: its cells, statistics,
+  figures and summary section;
 - :mod:`.cost` -- the estimate of a full-size pass from the measured run times;
 - :mod:`.summary` -- ``summary.json`` and ``summary.md``;
 - :mod:`.cli` -- the command line, ``main(argv) -> int``.
@@ -32,6 +34,17 @@ from .figures import (
     tradeoff_figure,
     trajectory_figure,
     trajectory_figures,
+)
+from .network_study import (
+    NETWORK_DELAYS,
+    NETWORK_LOSSES,
+    NETWORK_SCENES,
+    faults,
+    network_cells,
+    network_figures,
+    network_markdown,
+    network_results,
+    policy_cell,
 )
 from .paper import (
     BETAS,
@@ -90,6 +103,15 @@ from .verdicts import (
 )
 
 __all__ = [
+    "NETWORK_DELAYS",
+    "NETWORK_LOSSES",
+    "NETWORK_SCENES",
+    "faults",
+    "network_cells",
+    "network_figures",
+    "network_markdown",
+    "network_results",
+    "policy_cell",
     "BETAS",
     "CENTRAL",
     "COMM",

@@ -23,7 +23,11 @@ comma list of their names; default: all of them):
 - ``sensitivity``: one alternative value each for what the paper does not give -- process
   noise, comm range, Vmin, start geometry (``scenarios/two_uav_far_start.yaml``), run length
   (twice the scene's) -- with nbo at beta 1 and 100 and greedy (20 runs each): which
-  verdicts move.
+  verdicts move;
+- ``network``: the question the paper leaves open, delayed and lost messages: delay d in
+  {0, 1, 2, 4} steps and loss probability in {0, 0.2, 0.5} for nbo at beta 1 that books them
+  and nbo that plans as if the network were perfect, fixed and greedy, on two_uav and
+  three_uav, and nbo's trade-off curve at d = 2 beside d = 0 (20 runs per cell).
 
 Monte Carlo runs go through ``nbo_casadi.montecarlo`` (the engine of ``nbo-mc``): resumable
 results files under ``OUT/<scene>``, one per scenario file, holding the cells of every study
@@ -66,6 +70,7 @@ from ..montecarlo import (
 from ..scenario import SEARCHES, ScenarioError, load_scenario, parse_set
 from .cost import full_size_estimate
 from .figures import paper_figures, tradeoff_figure, trajectory_figures
+from .network_study import network_figures, network_results
 from .paper import PAPER, SCENARIOS, STUDIES
 from .plan import cell_records, make_studies, plan_cells, run_counts
 from .stats import CellRecords, objective_rows, tradeoff_curve
@@ -150,12 +155,17 @@ def _results(
         targets.append(fig9_tradeoff_target(tradeoff["three_uav"]))
     if "sensitivity" in selected:
         sensitivity = sensitivity_table(cell, n["runs_sens"], base_steps)
+    network = None
+    if "network" in selected:
+        network = network_results(cell, n["runs_network"])
+        figs.update(network_figures(network, out, small))
     results = {
         "claims": claims,
         "targets": targets,
         "objectives": objectives,
         "tradeoff": tradeoff,
         "sensitivity": sensitivity,
+        "network": network,
     }
     return results, figs
 

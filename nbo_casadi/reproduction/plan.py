@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..montecarlo import Study, make_study
 from ..scenario import load_scenario
+from .network_study import NETWORK_SCENES, network_cells
 from .paper import (
     BETAS,
     CENTRAL,
@@ -139,6 +140,10 @@ def plan_cells(
                 add(scene, nbo(b), "runs_tradeoff")
             for ref in REFERENCES.values():
                 add(scene, ref, "runs_tradeoff")
+    if "network" in selected:
+        for scene in NETWORK_SCENES:
+            for over in network_cells():
+                add(scene, over, "runs_network")
     if "sensitivity" in selected:
         for v in [None, *sensitivity_variants(base_steps)]:
             scene = "two_uav" if v is None else v["scene"]

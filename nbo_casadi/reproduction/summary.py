@@ -1,6 +1,7 @@
 """The summary of a pass: ``summary.json`` (the dict as it is) and ``summary.md`` (its
 text: configuration, the claims' verdicts, the targets, the two objectives per beta, the
-trade-off curves, the sensitivity table, the per-cell table, the figures, the cost)."""
+trade-off curves, the sensitivity table, the network study, the per-cell table, the
+figures, the cost)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 from ..montecarlo import format_table
 from ..results import write_json
 from .figures import SMALL_DPI
+from .network_study import network_markdown
 from .paper import OBJECTIVES, PAPER
 
 
@@ -51,6 +53,7 @@ def summary_markdown(summary: dict) -> str:
         for kind, study, what in (
             ("tradeoff", "tradeoff", "trade-off point"),
             ("sens", "sensitivity", "sensitivity cell"),
+            ("network", "network", "network-study cell"),
         )
         if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
     ]
@@ -187,6 +190,8 @@ def summary_markdown(summary: dict) -> str:
                 f"{_fmt(r['ratio_nbo1_over_greedy'])} | {vs} | {moved} |"
             )
         lines.append("")
+    if summary.get("network"):
+        lines += network_markdown(summary["network"], _fmt)
     lines += ["## Per cell", ""]
     for name, rows in summary["cells"].items():
         lines += [f"{name}:", "", "```", format_table(rows), "```", ""]
