@@ -319,9 +319,18 @@ def test_network_study_writes_its_figures_and_paired_numbers(tmp_path, monkeypat
     monkeypatch.setattr(ns, "NETWORK_DELAYS", (0, 2))
     monkeypatch.setattr(ns, "NETWORK_LOSSES", (0.0, 0.5))
     monkeypatch.setattr(ns, "TRADEOFF_BETAS", (1, 50))
+    from nbo_casadi.reproduction.summary import RECORD_BEGIN, RECORD_END
+
     out = tmp_path / "net"
+    doc = tmp_path / "reproduction.md"  # a record of an earlier pass, between prose
+    doc.write_text(f"# Doc\n\nprose\n\n{RECORD_BEGIN}\nold pass\n{RECORD_END}\n\n## After\n")
     argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "4", "--horizon", "2"]
+    argv += ["--record", str(doc)]
     assert main([*argv, "--workers", "1", "--quiet", "--only", "network"]) == 0
+    text = doc.read_text()
+    assert "old pass" not in text and text.count(RECORD_BEGIN) == 1
+    assert text.startswith("# Doc\n\nprose\n") and text.endswith("## After\n")
+    assert "Wall time of the last recorded pass" in text and "--only network" in text
     summary = json.loads((out / "summary.json").read_text())
     net = summary["network"]
     assert net["runs"] == 2 and set(net["scenes"]) == {"two_uav", "three_uav"}

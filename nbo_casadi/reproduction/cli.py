@@ -74,7 +74,7 @@ from .network_study import network_figures, network_results
 from .paper import PAPER, SCENARIOS, STUDIES
 from .plan import cell_records, make_studies, plan_cells, run_counts
 from .stats import CellRecords, objective_rows, tradeoff_curve
-from .summary import write_summary_files
+from .summary import record_wall_time, write_summary_files
 from .trajectories import run_trajectories
 from .verdicts import (
     fig9_tradeoff_target,
@@ -118,6 +118,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--dask", action="store_true", help="start a local dask cluster")
     ap.add_argument("--scheduler", help="address of an existing dask scheduler")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    ap.add_argument(
+        "--record",
+        metavar="FILE",
+        help="also write this pass's wall time and configuration into FILE (e.g. "
+        "docs/reproduction.md), replacing the block an earlier pass wrote there",
+    )
     return ap.parse_args(argv)
 
 
@@ -264,6 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "small_figures": str(small) if small is not None else None,
     }
     markdown = write_summary_files(summary, out)
+    if args.record:
+        record_wall_time(Path(args.record), summary, argv)
     if not args.quiet:
         print(markdown.read_text())
     return EXIT_OK

@@ -6,6 +6,7 @@ figures, the cost)."""
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 from ..montecarlo import format_table
@@ -224,3 +225,44 @@ def write_summary_files(summary: dict, out: Path) -> Path:
     write_json(summary, out / "summary.json")
     (out / "summary.md").write_text(summary_markdown(summary))
     return out / "summary.md"
+
+
+RECORD_BEGIN = "<!-- nbo-reproduce --record: written by the tool, replaced by the next pass -->"
+RECORD_END = "<!-- /nbo-reproduce --record -->"
+
+
+def record_wall_time(path: Path, summary: dict, argv) -> Path:
+    """Write the pass's wall time (total and per study), its configuration and its run counts
+    into ``path`` between RECORD_BEGIN and RECORD_END: the block an earlier pass wrote is
+    replaced, the rest of the file kept; appended when the file has none (created if
+    missing)."""
+    import shlex
+    import time
+
+    cfg, w = summary["config"], summary["wall_time_s"]
+    args = " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    versions = sorted({v for vs in summary["code_versions"].values() for v in vs})
+    block = "\n".join(
+        [
+            RECORD_BEGIN,
+            "",
+            f"**Wall time of the last recorded pass: {w['total'] / 60:.1f} min** "
+            f"({time.strftime('%Y-%m-%d', time.gmtime())}, `nbo-reproduce {args}`; "
+            f"{cfg['engine']}): "
+            + ", ".join(f"{k} {v / 60:.1f} min" for k, v in w.items() if k != "total")
+            + f". Studies {', '.join(cfg['studies'])}; runs per kind {_fmt(cfg['runs'])}; "
+            f"runs computed {_fmt(summary['runs_computed'])}, reused "
+            f"{_fmt(summary['runs_reused'])}; code {', '.join(versions) or '-'}.",
+            "",
+            RECORD_END,
+        ]
+    )
+    text = path.read_text() if path.exists() else ""
+    if RECORD_BEGIN in text and RECORD_END in text:
+        head, rest = text.split(RECORD_BEGIN, 1)
+        tail = rest.split(RECORD_END, 1)[1]
+        text = head + block + tail
+    else:
+        text = text.rstrip("\n") + ("\n\n" if text else "") + block + "\n"
+    path.write_text(text)
+    return path
