@@ -132,6 +132,9 @@ class PlanInputs:
     # and of the obstacles (K,); None: all left
     backup_sides: np.ndarray | None = None
     obstacle_sides: np.ndarray | None = None
+    # the share of a message's update the plan books (Scenario.booked_share: 1 - p when the
+    # planner knows the loss probability p); a parameter of NLPs built for a lossy network
+    booked_share: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -314,6 +317,7 @@ class NBOProblem:
             "obstacle_sides": np.ones(s.n_obstacles)
             if inputs.obstacle_sides is None
             else np.asarray(inputs.obstacle_sides, float),
+            "keep": np.array([inputs.booked_share]),
         }
         p = np.zeros(self.n_p)
         for name, (a, b) in self.p_groups.items():
@@ -519,10 +523,11 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     weights = [ca.reshape(P["comm_w"][:, k], N, L + 1) for k in range(H)]  # w[g, lag]
 
     # a message sent at plan step k arrives at node k + 1 + d; the delay-aware belief books
-    # (1 - p) of it there, or, arriving after the horizon, in the covariance the cost-to-go
-    # starts from; the unaware one books all of it at k + 1
-    delay = sc.delay_steps if sc.delay_aware else 0
-    keep = 1.0 - sc.loss_probability if sc.delay_aware else 1.0
+    # (1 - p) of it there (the parameter "keep"), or, arriving after the horizon, in the
+    # covariance the cost-to-go starts from; the unaware one books all of it at k + 1
+    delay = sc.booking_delay
+    if sc.booked_share < 1.0:
+        P["keep"] = ca.SX.sym("keep")
     booked_in_stages = max(H - delay, 0)  # messages of plan steps 0 .. this - 1
 
     def belief(lift):
@@ -544,8 +549,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 """(1 - p) of the update by the message of plan step ``sent``."""
                 w = weights[sent]
                 booked = ca.sum1(ca.sum2(w))
-                if keep != 1.0:
-                    booked = keep * booked
+                if "keep" in P:
+                    booked = P["keep"] * booked
                 sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
                 return lift(covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked), name)
 
@@ -775,6 +780,10 @@ def _model_only(scenario: Scenario) -> Scenario:
         search="exhaustive",
         ospa_order=2.0,
         ospa_cutoff=100.0,
+        # the booking delay is structure, the booked share a parameter (PlanInputs)
+        delay_steps=scenario.booking_delay,
+        delay_aware=True,
+        loss_probability=0.5 if scenario.booked_share < 1.0 else 0.0,
     )
 
 

@@ -85,8 +85,11 @@ class Planner:
     fuse_all: bool = False  # True only for a centralized reference: all measurements shared
 
 
-def view_inputs(view: AgentView, beta: float, sense: np.ndarray | None = None) -> PlanInputs:
-    """The NLP inputs from an agent's view; ``sense`` defaults to e_agent (own sensor only)."""
+def view_inputs(
+    view: AgentView, beta: float, sense: np.ndarray | None = None, booked_share: float = 1.0
+) -> PlanInputs:
+    """The NLP inputs from an agent's view; ``sense`` defaults to e_agent (own sensor only);
+    ``booked_share``: the scenario's :attr:`~nbo_casadi.scenario.Scenario.booked_share`."""
     if sense is None:
         sense = np.zeros(len(view.uav_states))
         sense[view.agent] = 1.0
@@ -99,6 +102,7 @@ def view_inputs(view: AgentView, beta: float, sense: np.ndarray | None = None) -
         sense,
         beta,
         backup_sides=view.backup_sides,
+        booked_share=booked_share,
     )
 
 
@@ -150,7 +154,8 @@ def nbo_planner(scenario: Scenario) -> Planner:
     search = SEARCHES[scenario.search]
 
     def plan(view: AgentView) -> Decision:
-        inputs = view_inputs(view, scenario.beta)  # own measurements only ...
+        # own measurements only ...
+        inputs = view_inputs(view, scenario.beta, booked_share=scenario.booked_share)
         x_guess = problem.initial_guess(view.uav_states, view.previous_plan)
         result = search(problem, inputs, view.agent, view.step, x_guess)  # ... and messages
         return decide(problem, view, view.agent, result, x_guess)
@@ -198,6 +203,7 @@ def greedy_planner(scenario: Scenario) -> Planner:
             view.uav_states[others] if n_obstacles else None,
             view.backup_sides[own] if sided else None,
             view.backup_sides[others] if n_obstacles else None,
+            scenario.booked_share,
         )
         x_guess = problem.initial_guess(view.uav_states[own], view.previous_plan)
         result = solve_sequences(problem, inputs, 0, x_guess, [_silent(structure)])
@@ -238,7 +244,7 @@ def fixed_planner(scenario: Scenario) -> Planner:
     problem = build_problem(scenario, structure)
 
     def plan(view: AgentView) -> Decision:
-        inputs = view_inputs(view, 0.0)
+        inputs = view_inputs(view, 0.0, booked_share=scenario.booked_share)
         x_guess = problem.initial_guess(view.uav_states, view.previous_plan)
         p_none = problem.pack_params(inputs, CommParams.none(structure))
         positions = problem.positions(x_guess, p_none)
@@ -279,7 +285,9 @@ def centralized_planner(scenario: Scenario) -> Planner:
     last: dict = {}
 
     def plan(view: AgentView) -> Decision:
-        inputs = view_inputs(view, 0.0, sense=np.ones(scenario.n_uavs))
+        inputs = view_inputs(
+            view, 0.0, sense=np.ones(scenario.n_uavs), booked_share=scenario.booked_share
+        )
         x_guess = problem.initial_guess(view.uav_states, view.previous_plan)
         key = _view_key(view)
         if last.get("key") == key:

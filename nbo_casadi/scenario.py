@@ -284,6 +284,17 @@ class Scenario:
         return len(self.uav_states)
 
     @property
+    def booking_delay(self) -> int:
+        """Steps after sending plus one at which the planner books a message: d when it is
+        delay-aware, else 0 (booked at the next step)."""
+        return self.delay_steps if self.delay_aware else 0
+
+    @property
+    def booked_share(self) -> float:
+        """The share of each message's update the planner books: 1 - p when delay-aware."""
+        return 1.0 - self.loss_probability if self.delay_aware else 1.0
+
+    @property
     def n_targets(self) -> int:
         return len(self.target_states)
 
@@ -305,9 +316,8 @@ class Scenario:
             self.no_path_cost,
             self.solver,
             self.ectg,
-            self.delay_steps,
-            self.loss_probability,
-            self.delay_aware,
+            self.booking_delay,  # structure: where messages are booked
+            self.booked_share < 1.0,  # the NLP has the booked share as a parameter
             self.ectg_weight,
             self.min_separation,
         )

@@ -236,6 +236,7 @@ class AgentFrame:
             backup_sides=None
             if inputs.backup_sides is None
             else np.asarray(inputs.backup_sides)[self.perm],
+            booked_share=inputs.booked_share,
         )
 
     @staticmethod

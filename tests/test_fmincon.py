@@ -102,6 +102,7 @@ def test_objective_equals_reference_at_random_controls(which, history, faults, t
             means[None, :, 0:2] - rng.uniform(1, 4, (L, M, 2)),
             np.eye(N)[trial % N],
             sc.beta,
+            booked_share=sc.booked_share,
         )
         x = problem.rollout(s0, controls)
         speeds = problem.states(x)[:, :, 2]

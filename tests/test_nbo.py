@@ -21,7 +21,7 @@ from nbo_casadi.scenario import replace
 from nbo_casadi.search import exhaustive_search, true_cost
 
 
-def random_inputs(problem, rng, agent=0, beta=2.0, sense=None):
+def random_inputs(problem, rng, agent=0, beta=2.0, sense=None, share=1.0):
     s = problem.structure
     s0 = np.column_stack(
         [
@@ -42,7 +42,9 @@ def random_inputs(problem, rng, agent=0, beta=2.0, sense=None):
     trk_hist = means[None, :, 0:2] - rng.uniform(1, 5, (s.history, s.n_targets, 2))
     if sense is None:
         sense = np.eye(s.n_uavs)[agent]
-    return PlanInputs(s0, means, np.array(covs), uav_hist, trk_hist, sense, beta)
+    return PlanInputs(  # share: Scenario.booked_share, as the planners pass it
+        s0, means, np.array(covs), uav_hist, trk_hist, sense, beta, booked_share=share
+    )
 
 
 def random_controls(problem, rng):
@@ -92,7 +94,7 @@ def test_objective_equals_numpy_reference(N, M, H, L, base, faults, two_uav, thr
     checked = 0
     for trial in range(6):
         agent = trial % N
-        inputs = random_inputs(problem, rng, agent=agent, beta=float(trial))
+        inputs = random_inputs(problem, rng, agent=agent, beta=float(trial), share=sc.booked_share)
         controls = random_controls(problem, rng)
         x = shooting_x(problem, inputs.uav_states, controls)
         traj_ok = np.all(

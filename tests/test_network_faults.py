@@ -160,6 +160,7 @@ def _one_message_case(faults, horizon=2, ectg="none"):
         np.zeros((0, 1, 2)),
         np.array([1.0, 0.0]),
         1.0,
+        booked_share=sc.booked_share,
     )
     return sc, problem, inputs
 
@@ -225,3 +226,19 @@ def test_the_aware_planner_books_nothing_for_a_message_arriving_after_the_horizo
     )
     unaware, _ = _traces(problem_u, inputs_u, (None, (1, 0)))
     assert unaware[0, 1] < silent[0, 1]
+
+
+def test_loss_is_a_parameter_and_an_unaware_planner_uses_the_perfect_networks_nlp():
+    """One NLP per booking delay: the loss probability enters as a parameter (every p > 0
+    shares a build), and the unaware planner books as on a perfect network (its build)."""
+    base = fixed_scene()
+    st = ProblemStructure(2, 2, 2, 0)
+    lossy = [
+        build_problem(replace(base, **{"network.loss_probability": p}), st) for p in (0.2, 0.5)
+    ]
+    assert lossy[0] is lossy[1] and "keep" in lossy[0].p_groups
+    perfect = build_problem(base, st)
+    assert "keep" not in perfect.p_groups
+    unaware = {"network.delay_steps": 2, "network.loss_probability": 0.5}
+    unaware["planner.delay_aware"] = False
+    assert build_problem(replace(base, **unaware), st) is perfect

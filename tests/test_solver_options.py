@@ -36,7 +36,7 @@ def _frame_cases(scenario, step_views):
     for view in step_views:
         st = ProblemStructure(scenario.n_uavs, scenario.n_targets, scenario.horizon, 1)
         problem = build_problem(scenario, st)
-        inputs = view_inputs(view, scenario.beta)
+        inputs = view_inputs(view, scenario.beta, booked_share=scenario.booked_share)
         frame = AgentFrame(problem, inputs, view.agent)
         fp, fin = frame.problem, frame.inputs
         x_guess = frame.x_to_frame(problem.initial_guess(view.uav_states, view.previous_plan))

@@ -91,7 +91,7 @@ def plan_case(sc, view):
     """(problem, inputs, x_guess) exactly as the nbo policy builds them for ``view``."""
     structure = ProblemStructure(sc.n_uavs, sc.n_targets, sc.horizon, sc.history)
     problem = build_problem(sc, structure)
-    inputs = view_inputs(view, sc.beta)
+    inputs = view_inputs(view, sc.beta, booked_share=sc.booked_share)
     return problem, inputs, problem.initial_guess(view.uav_states, view.previous_plan)
 
 

@@ -180,7 +180,7 @@ def pick_sequences(agent: int, structure: ProblemStructure, step: int, count: in
 
 
 def plan_inputs(scenario, view) -> PlanInputs:
-    return view_inputs(view, scenario.beta)
+    return view_inputs(view, scenario.beta, booked_share=scenario.booked_share)
 
 
 def reference_args(inputs: PlanInputs) -> dict:
