@@ -264,32 +264,33 @@ def network_markdown(results: dict, fmt) -> list[str]:
                 f"{fmt(r['error'])} ({fmt(r['error_sem'])}) | {100 * r['error_vs_d0']:+.1f} % | "
                 f"{fmt(r['comm'], 3)} ({fmt(r['comm_sem'], 3)}) |"
             )
-        lines += [
-            "",
+        lines += _paired_table(
             "Awareness, aware - unaware (paired):",
-            "",
-            "| d | p | error difference (SEM) | lower | comm difference (SEM) |",
-            "| --- | --- | --- | --- | --- |",
-        ]
-        for a in res["awareness"]:
-            e, c = a["error"], a["comm"]
-            lines.append(
-                f"| {a['delay']} | {a['loss']:g} | {fmt(e['mean'])} ({fmt(e['sem'])}) | "
-                f"{fmt(e['share_lower'])} | {fmt(c['mean'], 3)} ({fmt(c['sem'], 3)}) |"
-            )
-        lines += [
-            "",
+            ["d", "p"],
+            [([a["delay"], f"{a['loss']:g}"], a) for a in res["awareness"]],
+            fmt,
+        )
+        lines += _paired_table(
             "nbo (aware) against the references (paired):",
-            "",
-            "| d | p | against | error difference (SEM) | lower | comm difference (SEM) |",
-            "| --- | --- | --- | --- | --- | --- |",
-        ]
-        for v in res["versus"]:
-            e, c = v["error"], v["comm"]
-            lines.append(
-                f"| {v['delay']} | {v['loss']:g} | {v['against']} | {fmt(e['mean'])} "
-                f"({fmt(e['sem'])}) | {fmt(e['share_lower'])} | {fmt(c['mean'], 3)} "
-                f"({fmt(c['sem'], 3)}) |"
-            )
+            ["d", "p", "against"],
+            [([v["delay"], f"{v['loss']:g}", v["against"]], v) for v in res["versus"]],
+            fmt,
+        )
         lines.append("")
+    return lines
+
+
+def _paired_table(title: str, keys: list[str], rows: list[tuple[list, dict]], fmt) -> list[str]:
+    """A markdown table of paired differences: the ``keys`` columns, then the error
+    difference (SEM), the share of seeds lower and the comm difference (SEM)."""
+    head = [*keys, "error difference (SEM)", "lower", "comm difference (SEM)"]
+    lines = ["", title, "", "| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for values, r in rows:
+        e, c = r["error"], r["comm"]
+        cells = [str(v) for v in values] + [
+            f"{fmt(e['mean'])} ({fmt(e['sem'])})",
+            fmt(e["share_lower"]),
+            f"{fmt(c['mean'], 3)} ({fmt(c['sem'], 3)})",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines
