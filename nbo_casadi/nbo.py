@@ -759,12 +759,15 @@ def _cached_build(model_key: tuple, scenario: Scenario, structure: ProblemStruct
 
 def build_problem(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     """The NBO NLP for this model and structure, built once per process and reused."""
-    return _cached_build(scenario.model_key(), _model_only(scenario), structure)
+    model = _model_only(scenario, messages=structure.n_uavs > 1)
+    return _cached_build(model.model_key(), model, structure)
 
 
-def _model_only(scenario: Scenario) -> Scenario:
-    # the build depends only on the model constants: strip run-specific fields so that
-    # every scenario with the same model (any seed, beta, states) shares one build
+def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
+    """The scenario with only what the build depends on: run-specific fields stripped, so
+    that every scenario with the same model (any seed, beta, states) shares one build, and
+    the network's delay and loss only where the plan can book a message (``messages``: a
+    one-UAV plan cannot)."""
     from dataclasses import replace
 
     return replace(
@@ -781,9 +784,9 @@ def _model_only(scenario: Scenario) -> Scenario:
         ospa_order=2.0,
         ospa_cutoff=100.0,
         # the booking delay is structure, the booked share a parameter (PlanInputs)
-        delay_steps=scenario.booking_delay,
+        delay_steps=scenario.booking_delay if messages else 0,
         delay_aware=True,
-        loss_probability=0.5 if scenario.booked_share < 1.0 else 0.0,
+        loss_probability=0.5 if messages and scenario.booked_share < 1.0 else 0.0,
     )
 
 

@@ -242,3 +242,11 @@ def test_loss_is_a_parameter_and_an_unaware_planner_uses_the_perfect_networks_nl
     unaware = {"network.delay_steps": 2, "network.loss_probability": 0.5}
     unaware["planner.delay_aware"] = False
     assert build_problem(replace(base, **unaware), st) is perfect
+
+
+def test_a_one_uav_plan_is_built_once_whatever_the_network():
+    """Greedy plans (one UAV) book no message: every delay and loss shares their NLP."""
+    base = fixed_scene()
+    st = ProblemStructure(1, 2, 2, 0)
+    late = {"network.delay_steps": 4, "network.loss_probability": 0.5}
+    assert build_problem(replace(base, **late), st) is build_problem(base, st)
