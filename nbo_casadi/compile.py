@@ -462,6 +462,7 @@ def _in_folder(
     Raises OSError when the lock or the old files cannot be handled."""
     library, meta = _paths(directory, name, key)
     rebuilt = False
+    _remove_stale_builds(directory)
     lock = _Lock(directory / f"{library.stem}.lock", wait=not background)
     with lock:
         if not lock.held:
@@ -487,6 +488,25 @@ def _in_folder(
             for path in (library, meta):
                 path.unlink(missing_ok=True)
             return None, False, rebuilt, None, f"compilation failed: {exc}"
+
+
+STALE_BUILD_SECONDS = 3600.0  # a build folder this old belongs to a compile that died
+
+
+def _remove_stale_builds(directory: Path) -> None:
+    """Remove ``.build_*`` folders left by compiles that died (killed mid-build): none is
+    younger than STALE_BUILD_SECONDS, far beyond any compile."""
+    now = time.time()
+    for path in directory.glob(".build_*"):
+        try:
+            if (
+                path.is_dir()
+                and not path.is_symlink()
+                and now - path.stat().st_mtime > (STALE_BUILD_SECONDS)
+            ):
+                shutil.rmtree(path, ignore_errors=True)
+        except OSError:
+            pass
 
 
 def compiled_function(

@@ -500,3 +500,15 @@ def test_compile_modes(monkeypatch):
         assert cc.compile_mode() == mode and cc.compile_enabled()
     monkeypatch.setenv(cc.COMPILE_ENV, "0")
     assert cc.compile_mode() == "off" and not cc.background_allowed()
+
+
+def test_build_folders_of_dead_compiles_are_removed_only_when_stale(tmp_path):
+    import time
+
+    stale, fresh = tmp_path / ".build_dead", tmp_path / ".build_running"
+    stale.mkdir()
+    fresh.mkdir()
+    old = time.time() - cc.STALE_BUILD_SECONDS - 60
+    os.utime(stale, (old, old))
+    cc._remove_stale_builds(tmp_path)
+    assert not stale.exists() and fresh.exists()
