@@ -239,7 +239,7 @@ def record_wall_time(path: Path, summary: dict, argv) -> Path:
     import shlex
     import time
 
-    cfg, w = summary["config"], summary["wall_time_s"]
+    cfg, w, est = summary["config"], summary["wall_time_s"], summary["full_size_estimate"]
     args = " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     versions = sorted({v for vs in summary["code_versions"].values() for v in vs})
     block = "\n".join(
@@ -252,7 +252,10 @@ def record_wall_time(path: Path, summary: dict, argv) -> Path:
             + ", ".join(f"{k} {v / 60:.1f} min" for k, v in w.items() if k != "total")
             + f". Studies {', '.join(cfg['studies'])}; runs per kind {_fmt(cfg['runs'])}; "
             f"runs computed {_fmt(summary['runs_computed'])}, reused "
-            f"{_fmt(summary['runs_reused'])}; code {', '.join(versions) or '-'}.",
+            f"{_fmt(summary['runs_reused'])}; code {', '.join(versions) or '-'}. "
+            f"A runs-scale 1 pass of these studies, estimated from their runs' wall times: "
+            f"{est['wall_hours_with_workers'] * 60:.0f} min with {est['workers']} workers "
+            f"({est['serial_hours'] * 60:.0f} min serial).",
             "",
             RECORD_END,
         ]
