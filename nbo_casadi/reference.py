@@ -137,8 +137,7 @@ def nbo_cost(
         else dijkstra_length(traj[k, :, 0:2], agent, sequence[k][0], sc.comm_range)
         for k in range(horizon)
     ]
-    delay = sc.delay_steps if sc.delay_aware else 0
-    keep = 1.0 - sc.loss_probability if sc.delay_aware else 1.0
+    delay, keep = sc.booking_delay, sc.booked_share  # where and how much a message is booked
     trace_terms = np.zeros((len(track_means), horizon))
     end_means, end_covs = [], []  # nominal target mean and covariance at the horizon's end
     for m in range(len(track_means)):

@@ -349,8 +349,8 @@ def octave_fmincon(scenario, agent, controls0, sequence, ref: dict, algorithm: s
         "ectg_weight": 0.0 if sc.ectg == "none" else sc.ectg_weight,  # 0: Eq. 6 alone
         "ectg_team": float(sc.ectg == "team"),  # 1: every UAV counts, 0: the booked sensors
         # a message of plan step k is booked at node k + 1 + delay, keep = 1 - p of it
-        "delay": sc.delay_steps if sc.delay_aware else 0,
-        "keep": 1.0 - sc.loss_probability if sc.delay_aware else 1.0,
+        "delay": sc.booking_delay,
+        "keep": sc.booked_share,
         "agent": agent + 1,  # Octave is 1-based
         "beta": float(ref["beta"]),
         "controls0": np.asarray(controls0, float).tolist(),  # (N, H, 2)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .paper import COMM, ERR, FIXED, GREEDY, TRADEOFF_BETAS, nbo
-from .stats import CellRecords, mean, paired, sem, tradeoff_point
+from .stats import CellRecords, mean, paired, tradeoff_point
 
 NETWORK_SCENES = ("two_uav", "three_uav")
 NETWORK_DELAYS = (0, 1, 2, 4)
@@ -80,6 +80,11 @@ def _paired_difference(a: list[dict], b: list[dict], metric: str) -> dict:
     }
 
 
+def _paired(a: list[dict], b: list[dict]) -> dict:
+    """The paired differences a - b of the error and of the comm cost."""
+    return {"error": _paired_difference(a, b, ERR), "comm": _paired_difference(a, b, COMM)}
+
+
 def network_results(cell: CellRecords, runs: int) -> dict:
     """The study's numbers per scene over the first ``runs`` runs of each cell: the grid
     (mean error and comm with SEM per policy, d and p), the error relative to d = 0,
@@ -94,51 +99,27 @@ def network_results(cell: CellRecords, runs: int) -> dict:
             for policy in POLICIES
             if (over := policy_cell(policy, d, p)) is not None
         }
-        for p in NETWORK_LOSSES:  # on a perfect network the unaware planner is nbo
-            recs[("nbo unaware", 0, p)] = recs.get(("nbo unaware", 0, p), recs[("nbo aware", 0, p)])
+        perfect = ("nbo aware", 0, 0.0)
+        if perfect in recs:  # on a perfect network the unaware planner is nbo
+            recs[("nbo unaware", 0, 0.0)] = recs[perfect]
         grid = []
         for (policy, d, p), r in recs.items():
             if r is None:
                 continue
             base = recs.get((policy, 0, p))
-            grid.append(
-                {
-                    "policy": policy,
-                    "delay": d,
-                    "loss": p,
-                    "runs": len([x for x in r if x["status"] == "ok"]),
-                    "error": mean(r, ERR),
-                    "error_sem": sem(r, ERR),
-                    "comm": mean(r, COMM),
-                    "comm_sem": sem(r, COMM),
-                    "error_vs_d0": mean(r, ERR) / mean(base, ERR) - 1.0 if base else float("nan"),
-                }
-            )
+            point = tradeoff_point(r)
+            vs_d0 = point["error"] / mean(base, ERR) - 1.0 if base else float("nan")
+            grid.append({"policy": policy, "delay": d, "loss": p, **point, "error_vs_d0": vs_d0})
         awareness, versus = [], []
         for d in NETWORK_DELAYS:
             for p in NETWORK_LOSSES:
                 aware = recs[("nbo aware", d, p)]
                 if d or p:
                     unaware = recs[("nbo unaware", d, p)]
-                    awareness.append(
-                        {
-                            "delay": d,
-                            "loss": p,
-                            "error": _paired_difference(aware, unaware, ERR),
-                            "comm": _paired_difference(aware, unaware, COMM),
-                        }
-                    )
+                    awareness.append({"delay": d, "loss": p, **_paired(aware, unaware)})
                 for ref in ("fixed", "greedy"):
-                    other = recs[(ref, d, p)]
-                    versus.append(
-                        {
-                            "delay": d,
-                            "loss": p,
-                            "against": ref,
-                            "error": _paired_difference(aware, other, ERR),
-                            "comm": _paired_difference(aware, other, COMM),
-                        }
-                    )
+                    row = {"delay": d, "loss": p, "against": ref}
+                    versus.append({**row, **_paired(aware, recs[(ref, d, p)])})
         curves = {
             "d=0": [
                 {"beta": b, **tradeoff_point(cell(scene, nbo(b), runs))} for b in TRADEOFF_BETAS
