@@ -372,6 +372,7 @@ def _compile(
     folder = tempfile.mkdtemp(prefix=".build_", dir=library.parent)
     job = {"folder": folder, "library": str(library), "meta": str(meta), "key": key, "cc": cc}
     job["flags"] = list(flags)
+    handed_over = False  # the detached compiler removes the folder when it is done
     try:
         job["source"] = _generate(function, name, folder)
         job["codegen_seconds"] = time.perf_counter() - begin
@@ -387,12 +388,12 @@ def _compile(
                 stderr=subprocess.DEVNULL,
             )
             os.close(fd)  # the child holds the lock now
+            handed_over = True
             return
         _link(job)
-    except BaseException:
-        shutil.rmtree(folder, ignore_errors=True)
-        raise
-    shutil.rmtree(folder, ignore_errors=True)
+    finally:
+        if not handed_over:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def _link_in_background(job: dict) -> None:
@@ -499,11 +500,8 @@ def _remove_stale_builds(directory: Path) -> None:
     now = time.time()
     for path in directory.glob(".build_*"):
         try:
-            if (
-                path.is_dir()
-                and not path.is_symlink()
-                and now - path.stat().st_mtime > (STALE_BUILD_SECONDS)
-            ):
+            old = now - path.stat().st_mtime > STALE_BUILD_SECONDS
+            if old and path.is_dir() and not path.is_symlink():
                 shutil.rmtree(path, ignore_errors=True)
         except OSError:
             pass
@@ -571,13 +569,11 @@ class _Lock:
         return self
 
     def hand_over(self) -> int:
-        """A duplicate of the locked descriptor for a child process (the lock lives while
-        any copy is open), after which this object no longer unlocks on exit."""
+        """The locked descriptor, for a child process to inherit (the lock lives while any
+        copy of it is open); this object then no longer unlocks or closes it."""
         if self.fh is None:  # no flock here: nothing to hand over
             return os.open(os.devnull, os.O_RDONLY)
-        fd = os.dup(self.fh)
-        os.close(self.fh)
-        self.fh = None
+        fd, self.fh = self.fh, None
         return fd
 
     def __exit__(self, *exc):

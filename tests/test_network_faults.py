@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
-from nbo_casadi.scenario import load_scenario, replace
+from nbo_casadi.scenario import load_scenario, parse_scenario, replace
 from nbo_casadi.sensor import measurement_covariance
 from nbo_casadi.simulation import act, plan_all, prior_covariance, run, sense_and_track, start
 from nbo_casadi.targets import cv_model
@@ -147,8 +147,6 @@ def _one_message_case(faults, horizon=2, ectg="none"):
     )
     data = sc.to_dict()
     data["targets"], data["n_targets"] = data["targets"][:1], 1
-    from nbo_casadi.scenario import parse_scenario
-
     sc = parse_scenario({**data, "planner": {**data["planner"], "ectg": ectg}}, "one")
     problem = build_problem(sc, ProblemStructure(2, 1, horizon, 0))
     uavs = np.array([[-100.0, -300.0, 20.0, np.pi / 2], [100.0, -300.0, 20.0, np.pi / 2]])

@@ -13,19 +13,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbo_casadi.nbo import ProblemStructure, build_problem, comm_sequences, encode_comm
+from nbo_casadi.nbo import (
+    CommParams,
+    ProblemStructure,
+    build_problem,
+    comm_sequences,
+    encode_comm,
+)
 from nbo_casadi.policies import view_inputs
-from nbo_casadi.scenario import replace
+from nbo_casadi.scenario import load_scenario, replace
 from nbo_casadi.search import AgentFrame
-from nbo_casadi.simulation import run, start, views
+from nbo_casadi.simulation import advance, run, start, views
 
 from .conftest import SCENARIOS
 
 
 def _shipped(**overrides):
     """two_uav as shipped (25 m separation, fast search), H = 3, L = 1."""
-    from nbo_casadi.scenario import load_scenario
-
     base = {"planner.horizon": 3, "planner.history": 1, "steps": 4}
     return load_scenario(SCENARIOS / "two_uav.yaml", {**base, **overrides})
 
@@ -40,7 +44,7 @@ def _frame_cases(scenario, step_views):
         frame = AgentFrame(problem, inputs, view.agent)
         fp, fin = frame.problem, frame.inputs
         x_guess = frame.x_to_frame(problem.initial_guess(view.uav_states, view.previous_plan))
-        positions = fp.positions(x_guess, fp.pack_params(fin, fp_none(fp)))
+        positions = fp.positions(x_guess, fp.pack_params(fin, CommParams.none(fp.structure)))
         params = [
             fp.pack_params(fin, encode_comm(fp.structure, 0, seq, positions, scenario.comm_range))
             for seq in comm_sequences(0, fp.structure, view.step)
@@ -49,20 +53,12 @@ def _frame_cases(scenario, step_views):
     return out
 
 
-def fp_none(problem):
-    from nbo_casadi.nbo import CommParams
-
-    return CommParams.none(problem.structure)
-
-
 @pytest.mark.parametrize("separation", [25.0, 0.0])
 def test_a_warm_started_candidate_reaches_the_reference_optimum(separation):
     """Every candidate of a decision, started from the first candidate's solution, reaches
     the objective of its solve from the warm-start plan, in fewer iterations in total."""
     sc = _shipped(**{"uav.min_separation": separation, "planner.beta": 50.0})
     state = start(sc)
-    from nbo_casadi.simulation import advance
-
     advance(state)
     advance(state)
     cases = _frame_cases(sc, views(state))
