@@ -269,14 +269,27 @@ class CompileInfo:
     pending: bool = False
 
 
+# IPOPT options that change which functions the library holds (the rest, tolerances and
+# the like, are applied when the library is loaded, so one library serves them all)
+CODE_SHAPING_OPTIONS = ("ipopt.hessian_approximation",)
+
+
+def code_options(options: dict) -> dict:
+    """The options the generated code depends on: all but IPOPT's run-time settings."""
+    return {
+        k: v for k, v in options.items() if not k.startswith("ipopt.") or k in CODE_SHAPING_OPTIONS
+    }
+
+
 def structure_key(nlp: dict, options: dict, flags: tuple[str, ...] | None = None) -> str:
-    """SHA-256 of what the compiled library depends on."""
+    """SHA-256 of what the compiled library depends on: the NLP's expressions, the options
+    that shape the generated code (:func:`code_options`), the compiler flags."""
     flags = DEFAULT_FLAGS if flags is None else tuple(flags)
     fn = ca.Function("nbo_nlp_key", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     h = hashlib.sha256()
     h.update(f"nbo_casadi-compile-{FORMAT}|casadi-{ca.__version__}|".encode())
     h.update(fn.serialize().encode())
-    h.update(json.dumps(options, sort_keys=True, default=str).encode())
+    h.update(json.dumps(code_options(options), sort_keys=True, default=str).encode())
     h.update(" ".join(flags).encode())
     return h.hexdigest()
 

@@ -26,6 +26,7 @@ the booked sensors ``sense`` and the comm sequence(s) they hand to it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from dataclasses import replace as dc_replace
@@ -152,6 +153,8 @@ def nbo_planner(scenario: Scenario) -> Planner:
     """Dec-POMDP NBO: each agent plans all UAVs' kinematics and its own communication."""
     problem = build_problem(scenario, _structure(scenario))
     search = SEARCHES[scenario.search]
+    if scenario.search == "fast":
+        search = functools.partial(search, max_solves=scenario.max_solves)
 
     def plan(view: AgentView) -> Decision:
         # own measurements only ...

@@ -96,6 +96,12 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
     ),
     "planner.beta": (float, 1.0, _within(0.0, 1e9), "beta: weight of comm cost, [0, 1e9]"),
     "planner.search": (str, "fast", _one_of(*SEARCHES), "comm-sequence search"),
+    "planner.max_solves": (
+        int,
+        3,
+        _within(1, 1000),
+        "NLPs the fast search solves per decision at most, [1, 1000]",
+    ),
     "planner.ectg": (
         str,
         "team",
@@ -181,13 +187,13 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
     "solver.max_iter": (int, 200, _within(1, 1_000_000), "IPOPT max_iter, [1, 1e6]"),
     "solver.tol": (
         float,
-        1.0e-8,
+        1.0e-5,
         _within(0.0, 1.0, lo_open=True, hi_open=True),
         "IPOPT tol, (0, 1)",
     ),
     "solver.acceptable_tol": (
         float,
-        1.0e-6,
+        1.0e-4,
         _within(0.0, 1.0, lo_open=True, hi_open=True),
         "IPOPT acceptable_tol, (0, 1), >= tol",
     ),
@@ -274,6 +280,7 @@ class Scenario:
     delay_steps: int = 0  # d: a message sent at k is fused at k + 1 + d
     loss_probability: float = 0.0  # p: each message lost independently
     delay_aware: bool = True  # the planner books d and p (else: next step, in full)
+    max_solves: int = 3  # the fast search's NLP budget per decision
     ospa_order: float = 2.0  # p of the GOSPA / OSPA metrics (nbo_casadi.metrics)
     ospa_cutoff: float = 100.0  # c [m] of the GOSPA / OSPA metrics
     source: str = field(default="<memory>", compare=False)
@@ -559,6 +566,7 @@ def parse_scenario(
         delay_steps=r["network.delay_steps"],
         loss_probability=r["network.loss_probability"],
         delay_aware=r["planner.delay_aware"],
+        max_solves=r["planner.max_solves"],
         ospa_order=r["metrics.ospa_order"],
         ospa_cutoff=r["metrics.ospa_cutoff"],
         source=source,

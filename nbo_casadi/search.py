@@ -6,7 +6,8 @@ re-evaluated at the solved positions with Dijkstra path lengths. The lowest true
 
 ``exhaustive`` enumerates all (1 + (N-1)(L+1))^H sequences: exact, exponential.
 ``fast`` (the default) searches them locally from two starts and solves up to
-``max_solves`` = 4 NLPs: polynomial (docs/performance.md has its quality table).
+``max_solves`` NLPs (``planner.max_solves``, 3): polynomial (docs/performance.md has its
+quality table).
 
 ``fast``: an agent-frame build (:class:`AgentFrame`) books only the agent's own sensor;
 :class:`SequenceScorer` evaluates the true cost J(x, sequence) of many sequences on one fixed
@@ -447,7 +448,7 @@ def fast_search(
     step: int,
     x_guess: np.ndarray,
     keep_all: bool = False,
-    max_solves: int = 4,
+    max_solves: int = 3,
     explore_margin: float = 0.02,
 ) -> Plan:
     """Alternate comm and kinematics from two starts (design and numbers in the module

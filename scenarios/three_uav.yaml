@@ -14,7 +14,8 @@ planner:
   horizon: 6               # H [steps] (paper: 6)
   history: 1               # L [steps] (our default): exhaustive would be 5^6 = 15 625 NLPs/decision
   beta: 1.0                # weight of the communication cost (paper: 1, 50, 100)
-  search: fast             # fast (default: local search + 3 NLPs, README "Performance") | exhaustive (exact)
+  search: fast             # fast (default: local search, README "Performance") | exhaustive (exact)
+  max_solves: 3            # the fast search solves at most this many NLPs per decision
 
 uav:
   speed_min: 10.0          # Vmin [m/s]
@@ -53,7 +54,7 @@ targets:                   # x, y [m]; vx, vy [m/s] (about 4.2 m/s)
 
 solver:                    # IPOPT
   max_iter: 200
-  tol: 1.0e-8
-  acceptable_tol: 1.0e-6
+  tol: 1.0e-5
+  acceptable_tol: 1.0e-4
   print_level: 0
   hessian: exact           # exact (SX, best for few targets) | limited-memory (L-BFGS: M = 8)

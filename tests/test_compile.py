@@ -109,13 +109,30 @@ def test_second_build_uses_the_cache_and_does_not_compile(problem, params, cache
 
 
 @needs_compiler
-def test_key_depends_on_structure_options_and_flags(problem, two_uav):
+def test_key_depends_on_structure_code_options_and_flags(problem, two_uav):
     key = cc.structure_key(problem.nlp, problem.options, FLAGS)
     assert key == cc.structure_key(problem.nlp, dict(problem.options), FLAGS)
-    assert key != cc.structure_key(problem.nlp, {**problem.options, "ipopt.tol": 1e-3}, FLAGS)
+    # run-time settings are applied at load: one library serves every tolerance
+    assert key == cc.structure_key(problem.nlp, {**problem.options, "ipopt.tol": 1e-3}, FLAGS)
+    lbfgs = {**problem.options, "ipopt.hessian_approximation": "limited-memory"}
+    assert key != cc.structure_key(problem.nlp, lbfgs, FLAGS)
     assert key != cc.structure_key(problem.nlp, problem.options, ("-O2",))
     other = nbo._build(problem.scenario, ProblemStructure(2, 1, 2, 0))  # all sensors: other NLP
     assert key != cc.structure_key(other.nlp, other.options, FLAGS)
+
+
+@needs_compiler
+def test_cached_library_runs_under_the_loaded_options(problem, params, cache, monkeypatch):
+    """A library compiled under one set of IPOPT settings obeys those it is loaded with."""
+    folder, _, first = cache
+    monkeypatch.setattr(subprocess, "run", None)  # no compiler may run
+    options = {**problem.options, "ipopt.max_iter": 1}
+    solver, info = cc.compiled_nlpsol("nbo", problem.nlp, options, folder, FLAGS)
+    assert info.cache_hit and info.library == first.library
+    p, x0 = params
+    solver(x0=x0, p=p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
+    assert solver.stats()["return_status"] == "Maximum_Iterations_Exceeded"
+    assert solver.stats()["iter_count"] == 1
 
 
 @needs_compiler

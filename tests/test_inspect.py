@@ -51,8 +51,11 @@ def tiny_file(tiny, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tiny_inspect(tiny):
-    """(report, problem, records) of agent 1 at step 2, solved."""
-    return inspect(tiny, agent=1, step=2, solve=True)
+    """(report, problem, records) of agent 1 at step 2, solved to a tight tolerance (the
+    reference comparison below re-simulates the controls: the shooting states must meet the
+    dynamics closely)."""
+    tight = replace(tiny, **{"solver.tol": 1e-8, "solver.acceptable_tol": 1e-6})
+    return inspect(tight, agent=1, step=2, solve=True)
 
 
 # ----- names point at the right entries -----------------------------------------------------
@@ -191,7 +194,8 @@ def test_report_sizes_and_hand_counted_jacobian(tiny_inspect, tiny):
     assert d["hessian_lagrangian"]["nnz_full"] == hess.sparsity().nnz()
     assert d["hessian_lagrangian"]["nnz_upper_triangle"] == ca.triu(hess).sparsity().nnz()
     assert all(v > 0 for v in d["instructions"].values())
-    assert report["ipopt_options"]["set"]["ipopt.tol"] == dict(tiny.solver)["tol"]
+    assert report["ipopt_options"]["set"]["ipopt.tol"] == 1e-8  # tiny_inspect's tolerance
+    assert dict(tiny.solver)["tol"] == 1e-5  # the shipped one
     # exhaustive nbo, N = 2, L = 0: 2^H candidates, every sequence once
     assert report["comm"]["n_candidates"] == 2**H
     want = {seq_label(s) for s in comm_sequences(1, problem.structure, 2)}

@@ -104,7 +104,8 @@ def test_fast_equals_exhaustive_when_one_sequence_is_clearly_best(scene, agent, 
         assert all(d is not None for d in exact.sequence)
     fast = fast_search(problem, inputs, agent, 3, x0)
     assert fast.sequence == exact.sequence
-    assert fast.cost == pytest.approx(exact.cost, rel=1e-9)
+    # the same NLP from another start (warm): both stop within IPOPT's tolerance (1e-5)
+    assert fast.cost == pytest.approx(exact.cost, rel=1e-7)
     # the same plan, warm starts aside: the last step's controls move no UAV within the
     # horizon (Euler: they set the state after it), so the cost is flat in them here
     controls = [problem.controls(plan.x)[:, :-1] for plan in (fast, exact)]
@@ -191,6 +192,6 @@ def test_explore_margin_only_cuts_runner_up_solves(scene):
     }
     assert plans[0.0].n_candidates <= plans[0.02].n_candidates <= plans[np.inf].n_candidates
     default_budget = inspect.signature(fast_search).parameters["max_solves"].default
-    assert plans[np.inf].n_candidates == default_budget == 4
+    assert plans[np.inf].n_candidates == default_budget == 3
     for plan in plans.values():
         assert plan.cost <= exact.cost * (1 + GAP) + 1e-9

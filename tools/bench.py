@@ -190,13 +190,15 @@ def bench_timing(snaps: dict, n_exhaustive: dict) -> dict:
 
 
 BUDGETS = (3, 4, 5)  # max_solves of the fast search compared in the quality section
+# the exact reference: every candidate solved from the plan, to IPOPT's tight tolerance
+REFERENCE_SOLVER = {"solver.warm_start": False, "solver.tol": 1e-8, "solver.acceptable_tol": 1e-6}
 
 
 def _quality_item(item):
     """The fast search at each budget against the exact reference: exhaustive with every
     candidate solved from the warm-start plan (``solver.warm_start`` off)."""
     sc, view = item
-    exact = decide(exhaustive_search, replace(sc, **{"solver.warm_start": False}), view)
+    exact = decide(exhaustive_search, replace(sc, **REFERENCE_SOLVER), view)
     fast = {b: decide(functools.partial(fast_search, max_solves=b), sc, view) for b in BUDGETS}
     return fast, exact
 
