@@ -55,6 +55,9 @@ class AgentView:
     # every UAV's committed backup side (+1 left, -1 right; the free safety broadcast of
     # nbo_casadi.backup), None with no minimum separation
     backup_sides: np.ndarray | None = None
+    # this agent's own beta when it keeps a comm budget (nbo_casadi.budget); None: the
+    # scenario's planner.beta
+    beta: float | None = None
 
 
 @dataclass
@@ -158,7 +161,8 @@ def nbo_planner(scenario: Scenario) -> Planner:
 
     def plan(view: AgentView) -> Decision:
         # own measurements only ...
-        inputs = view_inputs(view, scenario.beta, booked_share=scenario.booked_share)
+        beta = scenario.beta if view.beta is None else view.beta
+        inputs = view_inputs(view, beta, booked_share=scenario.booked_share)
         x_guess = problem.initial_guess(view.uav_states, view.previous_plan)
         result = search(problem, inputs, view.agent, view.step, x_guess)  # ... and messages
         return decide(problem, view, view.agent, result, x_guess)

@@ -120,6 +120,31 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         None,
         "book a message at its arrival step, (1 - p) of it (false: next step, all of it)",
     ),
+    "planner.comm_budget": (
+        float,
+        0.0,
+        _within(0.0, 1e9),
+        "C: each agent's mean comm cost per step, met by adapting its beta (0 = off: fixed "
+        "beta), [0, 1e9]",
+    ),
+    "planner.budget_gain": (
+        float,
+        0.5,
+        _within(0.0, 10.0, lo_open=True),
+        "eta: the budget's dual step in log beta per relative overspend, (0, 10]",
+    ),
+    "planner.budget_beta_min": (
+        float,
+        0.01,
+        _within(0.0, 1e9, lo_open=True),
+        "least beta the budget may set, (0, 1e9]",
+    ),
+    "planner.budget_beta_max": (
+        float,
+        1.0e4,
+        _within(0.0, 1e9, lo_open=True),
+        "largest beta the budget may set, (0, 1e9], >= budget_beta_min",
+    ),
     "uav.speed_min": (float, 10.0, _within(0.1, 1e3), "Vmin [m/s], [0.1, 1e3]"),
     "uav.speed_max": (float, 30.0, _within(0.1, 1e3), "Vmax [m/s], [0.1, 1e3], > Vmin"),
     "uav.accel_max": (float, 3.0, _within(0.0, 1e3, lo_open=True), "f_max [m/s^2], (0, 1e3]"),
@@ -281,6 +306,10 @@ class Scenario:
     loss_probability: float = 0.0  # p: each message lost independently
     delay_aware: bool = True  # the planner books d and p (else: next step, in full)
     max_solves: int = 3  # the fast search's NLP budget per decision
+    comm_budget: float = 0.0  # C: each agent's mean comm cost per step (0 = off)
+    budget_gain: float = 0.5  # eta of the budget's dual step (nbo_casadi.budget)
+    budget_beta_min: float = 0.01
+    budget_beta_max: float = 1.0e4
     ospa_order: float = 2.0  # p of the GOSPA / OSPA metrics (nbo_casadi.metrics)
     ospa_cutoff: float = 100.0  # c [m] of the GOSPA / OSPA metrics
     source: str = field(default="<memory>", compare=False)
@@ -512,6 +541,8 @@ def parse_scenario(
         )
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")
+    if resolved["planner.budget_beta_max"] < resolved["planner.budget_beta_min"]:
+        _fail(source, "planner.budget_beta_max", "must be >= planner.budget_beta_min")
     _check_size(
         source,
         resolved["policy"],
@@ -567,6 +598,10 @@ def parse_scenario(
         loss_probability=r["network.loss_probability"],
         delay_aware=r["planner.delay_aware"],
         max_solves=r["planner.max_solves"],
+        comm_budget=r["planner.comm_budget"],
+        budget_gain=r["planner.budget_gain"],
+        budget_beta_min=r["planner.budget_beta_min"],
+        budget_beta_max=r["planner.budget_beta_max"],
         ospa_order=r["metrics.ospa_order"],
         ospa_cutoff=r["metrics.ospa_cutoff"],
         source=source,

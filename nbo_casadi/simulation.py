@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import backup
+from .budget import CommBudget
 from .kinematics import uav_step_clipped
 from .metrics import location_error, nearest_uav_distance, summarize, track_metrics
 from .network import comm_graph, shortest_path
@@ -55,12 +56,14 @@ def min_pair_distance(positions: np.ndarray, after: np.ndarray | None = None) ->
 
 @dataclass
 class Agent:
-    """One UAV's onboard state: its tracker, its recent observations, its last plan."""
+    """One UAV's onboard state: its tracker, its recent observations, its last plan, and
+    its own beta when it keeps a comm budget."""
 
     index: int
     tracker: Tracker
     observations: deque = field(default_factory=deque)  # own Observations, last L+1 steps
     previous_plan: np.ndarray | None = None
+    budget: CommBudget | None = None  # planner.comm_budget: this agent's online beta
 
     def own_observation(self, step: int) -> Observation:
         for obs in self.observations:
@@ -131,6 +134,7 @@ def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView
         track_hist,
         agent.previous_plan,
         None if world.backup_sides is None else world.backup_sides.copy(),
+        None if agent.budget is None else agent.budget.beta,
     )
 
 
@@ -291,6 +295,7 @@ def start(
                 window=s.history + 2 + s.delay_steps,
             ),
             deque(maxlen=s.history + 1),
+            budget=CommBudget.start(s),
         )
         for i in range(s.n_uavs)
     ]
@@ -348,12 +353,23 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     s, world, agents, k = state.scenario, state.world, state.agents, state.step
     positions = world.uav_states[:, 0:2].copy()
     means = np.array([a.tracker.means for a in agents])  # (A, M, 4) every agent's estimates
-    messages = []
+    messages, budgets = [], []
     for a, d in zip(agents, decisions, strict=True):
         a.previous_plan = d.memory
         entry, obs = deliver(agents, a.index, d.message, positions, s)
         if entry is not None:
             messages.append(entry)
+        if a.budget is not None:  # the agent's own cost this step moves its own beta
+            planned_with = a.budget.beta
+            a.budget.update(0.0 if entry is None else entry["path_cost"])
+            budgets.append(
+                {
+                    "agent": a.index,
+                    "beta": planned_with,
+                    "mean_comm_cost": a.budget.mean_cost,
+                    "next_beta": a.budget.beta,
+                }
+            )
         if obs is None:
             continue
         if s.loss_probability > 0:  # drawn only then: without loss the run's draws are as before
@@ -379,6 +395,7 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         ],
         "messages": messages,
         **({"dropped_messages": state.dropped} if state.dropped else {}),
+        **({"comm_budget": budgets} if budgets else {}),
         "decisions": [decision_record(a.index, d) for a, d in zip(agents, decisions, strict=True)],
         "location_error": location_error(world.target_states, means),
         "comm_cost": float(sum(m["path_cost"] for m in messages)),

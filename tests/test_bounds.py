@@ -78,6 +78,10 @@ BAD = [
     ([("seed",), 2**64], "seed"),
     ([("solver", "print_level"), 13], "solver.print_level"),
     ([("solver", "tol"), 2.0], "solver.tol"),
+    ([("planner", "max_solves"), 0], "planner.max_solves"),
+    ([("planner", "comm_budget"), -0.5], "planner.comm_budget"),
+    ([("planner", "budget_gain"), 0.0], "planner.budget_gain"),
+    ([("planner", "budget_beta_min"), 0.0], "planner.budget_beta_min"),
 ]
 
 
