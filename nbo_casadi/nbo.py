@@ -46,6 +46,7 @@ current states and committed sides.
 from __future__ import annotations
 
 import functools
+import os
 import time
 from dataclasses import dataclass, field
 from itertools import product
@@ -470,7 +471,16 @@ def link_length(d2):
     return ca.if_else(d2 >= eps2, ca.sqrt(ca.fmax(d2, eps2)), (d2 + eps2) / (2 * LINK_EPS))
 
 
+def one_solver_thread() -> None:
+    """Run IPOPT's linear algebra (MUMPS under OpenMP) on one thread, unless the user set
+    ``OMP_NUM_THREADS``: on the NLPs here extra threads cost CPU without saving wall time
+    (docs/performance.md), and Monte Carlo workers already fill the cores. Takes effect for
+    the solvers created after it, so every build calls it first."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
 def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
+    one_solver_thread()
     sc, st = scenario, structure
     N, M, H, L = st.n_uavs, st.n_targets, st.horizon, st.history
     F, Q = cv_model(sc.T, sc.q_tilde)

@@ -10,9 +10,12 @@ Hessians in test_nbo.py, compiled against uncompiled in test_compile.py.)
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
+from nbo_casadi import nbo
 from nbo_casadi.nbo import (
     CommParams,
     ProblemStructure,
@@ -105,3 +108,14 @@ def test_warm_start_off_solves_every_candidate_from_the_plan():
     assert problem.warm_solver is None
     sc_on = replace(sc, **{"solver.warm_start": True})
     assert build_problem(sc_on, ProblemStructure(2, 2, 3, 1, own_sensor_only=True)).warm_solver
+
+
+def test_a_build_puts_the_solver_on_one_thread_unless_the_user_chose(monkeypatch, two_uav):
+    """Every build sets OMP_NUM_THREADS=1 for the solvers it creates, and leaves a value the
+    user set alone."""
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    nbo._build(two_uav, ProblemStructure(2, 2, 2, 0, own_sensor_only=True))
+    assert os.environ["OMP_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    nbo.one_solver_thread()
+    assert os.environ["OMP_NUM_THREADS"] == "3"

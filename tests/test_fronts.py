@@ -1,0 +1,69 @@
+"""Error-comm fronts and the error at matched comm levels, against hand-made curves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from nbo_casadi.reproduction.fronts import FrontPoint, bracket, error_at, matched, sorted_front
+
+
+def point(beta, errors, comms):
+    return FrontPoint(beta, dict(enumerate(errors)), dict(enumerate(comms)))
+
+
+# two runs per beta; front A: error = 100 - 10 comm on each run, front B: 5 above A
+A = [point(100, [90.0, 92.0], [1.0, 1.0]), point(1, [60.0, 58.0], [4.0, 4.0])]
+A += [point(50, [80.0, 78.0], [2.0, 2.0])]
+B = [point(b.beta, [e + 5.0 for e in b.error.values()], list(b.comm.values())) for b in A]
+
+
+def test_the_front_is_sorted_by_mean_comm_and_bracketed():
+    front = sorted_front(A)
+    assert [p.beta for p in front] == [100, 50, 1]
+    assert bracket(front, 1.5) == (0, 0.5)
+    assert bracket(front, 3.0) == (1, 0.5)
+    assert bracket(front, 2.0) == (0, 1.0)
+    assert bracket(front, 0.5) is None and bracket(front, 4.5) is None
+
+
+def test_error_at_interpolates_each_run_linearly():
+    # run 0: 90 at comm 1, 80 at comm 2 -> 85 at 1.5; run 1: 92, 78 -> 85
+    assert error_at(A, 1.5) == pytest.approx({0: 85.0, 1: 85.0})
+    # between comm 2 and 4 at 3: run 0 (80 + 60) / 2, run 1 (78 + 58) / 2
+    assert error_at(A, 3.0) == pytest.approx({0: 70.0, 1: 68.0})
+    assert error_at(A, 1.0) == {0: 90.0, 1: 92.0}
+    assert error_at(A, 9.0) is None
+
+
+def test_matched_levels_give_the_paired_difference_and_its_sem():
+    rows = matched({"A": A, "B": B}, [1.5, 3.0, 9.0], reference="A")
+    a, b = rows["A"], rows["B"]
+    assert a[0].error == pytest.approx(85.0) and math.isnan(a[0].difference)
+    assert a[1].error == pytest.approx(69.0) and a[1].error_sem == pytest.approx(1.0)
+    # B is A + 5 on every run: a paired difference of exactly 5, zero spread
+    assert b[1].difference == pytest.approx(5.0) and b[1].difference_sem == pytest.approx(0.0)
+    assert b[1].runs == 2
+    assert math.isnan(b[2].error) and math.isnan(b[2].difference)  # outside both fronts
+
+
+def test_paired_sem_uses_only_shared_runs():
+    """A front missing run 1 at one beta compares on run 0 alone there."""
+    C = [point(100, [95.0, 90.0], [1.0, 1.0]), FrontPoint(50, {0: 81.0}, {0: 2.0})]
+    rows = matched({"A": A, "C": C}, [1.5], reference="A")
+    c = rows["C"][0]
+    assert c.runs == 1 and c.difference == pytest.approx((95.0 + 81.0) / 2 - 85.0)
+    assert math.isnan(c.difference_sem)
+
+
+def test_from_records_keeps_finished_runs():
+    recs = [
+        {"index": 0, "status": "ok", "metrics": {"avg_location_error": 10.0, "avg_comm_cost": 1.0}},
+        {"index": 1, "status": "error", "metrics": {}},
+        {"index": 2, "status": "ok", "metrics": {"avg_location_error": 14.0, "avg_comm_cost": 3.0}},
+    ]
+    p = FrontPoint.from_records(50.0, recs)
+    assert p.error == {0: 10.0, 2: 14.0} and p.mean_comm == 2.0
+    assert p.mean_error == pytest.approx(np.mean([10.0, 14.0]))
