@@ -355,6 +355,38 @@ def test_network_study_writes_its_figures_and_paired_numbers(tmp_path, monkeypat
     assert "## Delayed and lost messages" in (out / "summary.md").read_text()
 
 
+def test_objective_study_writes_fronts_matched_levels_and_figures(tmp_path, monkeypatch):
+    """The objective study end to end on a smaller grid (two objectives, two betas, two_uav at
+    its run length and at 3x): the 3x cells run three times as many steps, every panel has
+    both fronts and the matched-comm table, and the figures exist."""
+    from nbo_casadi.reproduction import main
+    from nbo_casadi.reproduction import objective_study as os_
+
+    fronts = {k: os_.OBJECTIVE_FRONTS[k] for k in ("Eq. 6 (no cost-to-go)", os_.SHIPPED)}
+    monkeypatch.setattr(os_, "OBJECTIVE_FRONTS", fronts)
+    monkeypatch.setattr(os_, "FRONT_BETAS", (1, 50))
+    monkeypatch.setattr(os_, "OBJECTIVE_SCENES", (("two_uav", 1), ("two_uav", 3)))
+    out = tmp_path / "obj"
+    argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "3", "--horizon", "2"]
+    assert main([*argv, "--workers", "1", "--quiet", "--only", "objectives"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    res = summary["objective_fronts"]
+    assert res["runs"] == 2 and [p["steps"] for p in res["panels"]] == [3, 9]
+    for panel in res["panels"]:
+        assert set(panel["fronts"]) == set(fronts)
+        assert all([p["beta"] for p in c] == [1, 50] for c in panel["fronts"].values())
+        assert set(panel["matched"]) == set(fronts)
+        for m in panel["matched"][os_.SHIPPED]:
+            assert m["difference"] is None  # the reference has no difference to itself (NaN)
+        assert (out / f"fronts_two_uav_{panel['steps']}.png").stat().st_size > 0
+    records = [json.loads(line) for line in (out / "two_uav" / "results.jsonl").open()]
+    assert {(r["overrides"].get("steps"), r["metrics"]["steps"]) for r in records} == {
+        (None, 3),
+        (9, 9),
+    }
+    assert "## Objectives on the error-comm front" in (out / "summary.md").read_text()
+
+
 def test_reproduce_paper_run_counts_scale_the_papers_and_take_ours_outright():
     from nbo_casadi.reproduction import PAPER, cell_key, nbo, plan_cells, run_counts
 

@@ -71,6 +71,7 @@ from ..scenario import SEARCHES, ScenarioError, load_scenario, parse_set
 from .cost import full_size_estimate
 from .figures import paper_figures, tradeoff_figure, trajectory_figures
 from .network_study import network_figures, network_results
+from .objective_study import objective_figures, objective_results
 from .paper import PAPER, SCENARIOS, STUDIES
 from .plan import cell_records, make_studies, plan_cells, run_counts
 from .stats import CellRecords, objective_rows, tradeoff_curve
@@ -165,6 +166,10 @@ def _results(
     if "network" in selected:
         network = network_results(cell, n["runs_network"])
         figs.update(network_figures(network, out, small))
+    fronts = None
+    if "objectives" in selected:
+        fronts = objective_results(cell, n["runs_objectives"], common.get("steps"))
+        figs.update(objective_figures(fronts, out, small))
     results = {
         "claims": claims,
         "targets": targets,
@@ -172,6 +177,7 @@ def _results(
         "tradeoff": tradeoff,
         "sensitivity": sensitivity,
         "network": network,
+        "objective_fronts": fronts,
     }
     return results, figs
 
@@ -208,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     n = run_counts(args.runs_scale, args.tradeoff_runs, args.sens_runs)
     try:
         base_steps = args.steps or load_scenario(SCENARIOS / "two_uav.yaml").steps
-        plan = plan_cells(selected, n, base_steps)
+        plan = plan_cells(selected, n, base_steps, args.steps)
         studies, names = make_studies(plan, args.seed, out, common)
         engine = Engine(args.workers, args.scheduler, args.dask)
     except (StudyError, ScenarioError) as exc:

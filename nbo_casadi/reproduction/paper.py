@@ -3,8 +3,8 @@ scenes and their study names, the two objectives compared, the metrics read, and
 overrides of each kind of cell (nbo at a beta, greedy, fixed, centralized).
 
 Choices the paper does not state: beta = 1 for Figs 6-9 (the scene of Fig 1); 50 runs for
-Fig 9; 20 runs per trade-off and sensitivity point and per cell of the network study (the
-question the paper leaves open).
+Fig 9; 20 runs per trade-off and sensitivity point, per cell of the network study (the
+question the paper leaves open) and per point of the objective study's fronts.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ PAPER = {
     "runs_tradeoff": 20,  # not the paper's: per trade-off point
     "runs_sens": 20,  # not the paper's: per sensitivity cell
     "runs_network": 20,  # not the paper's: per cell of the delayed / lost messages study
+    "runs_objectives": 20,  # not the paper's: per point of the objective study's fronts
     "H": 6,
 }
-STUDIES = ("trajectories", "paper", "tradeoff", "sensitivity", "network")
+STUDIES = ("trajectories", "paper", "tradeoff", "sensitivity", "network", "objectives")
 STUDY_NAMES = {  # scene -> the name of its Monte Carlo study (results in OUT/<scene>)
     "two_uav": "paper_two_uav",
     "three_uav": "paper_three_uav",

@@ -11,6 +11,7 @@ from pathlib import Path
 from ..montecarlo import Study, make_study
 from ..scenario import load_scenario
 from .network_study import NETWORK_SCENES, network_cells
+from .objective_study import objective_cells
 from .paper import (
     BETAS,
     CENTRAL,
@@ -108,10 +109,11 @@ def run_counts(scale: float, tradeoff_runs: int | None, sens_runs: int | None) -
 
 
 def plan_cells(
-    selected: Iterable[str], n: dict[str, int], base_steps: int
+    selected: Iterable[str], n: dict[str, int], base_steps: int, steps: int | None = None
 ) -> dict[str, dict[tuple, Planned]]:
     """Per scene, the cells the ``selected`` studies need (by :func:`cell_key`), with the run
-    counts ``n`` (from :func:`run_counts`); ``base_steps``: two_uav's run length."""
+    counts ``n`` (from :func:`run_counts`); ``base_steps``: two_uav's run length, ``steps``
+    the pass's ``--steps`` (None: each scenario's)."""
     plan: dict[str, dict[tuple, Planned]] = {}
 
     def add(scene, over, runs_key, steps_factor=1):
@@ -144,6 +146,9 @@ def plan_cells(
         for scene in NETWORK_SCENES:
             for over in network_cells():
                 add(scene, over, "runs_network")
+    if "objectives" in selected:
+        for scene, over, factor in objective_cells(steps):
+            add(scene, over, "runs_objectives", factor)
     if "sensitivity" in selected:
         for v in [None, *sensitivity_variants(base_steps)]:
             scene = "two_uav" if v is None else v["scene"]

@@ -13,6 +13,7 @@ from ..montecarlo import format_table
 from ..results import write_json
 from .figures import SMALL_DPI
 from .network_study import network_markdown
+from .objective_study import objective_markdown
 from .paper import OBJECTIVES, PAPER
 
 
@@ -55,6 +56,7 @@ def summary_markdown(summary: dict) -> str:
             ("tradeoff", "tradeoff", "trade-off point"),
             ("sens", "sensitivity", "sensitivity cell"),
             ("network", "network", "network-study cell"),
+            ("objectives", "objectives", "objective-front point"),
         )
         if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
     ]
@@ -193,6 +195,8 @@ def summary_markdown(summary: dict) -> str:
         lines.append("")
     if summary.get("network"):
         lines += network_markdown(summary["network"], _fmt)
+    if summary.get("objective_fronts"):
+        lines += objective_markdown(summary["objective_fronts"], _fmt)
     lines += ["## Per cell", ""]
     for name, rows in summary["cells"].items():
         lines += [f"{name}:", "", "```", format_table(rows), "```", ""]

@@ -1,0 +1,175 @@
+"""The objective study: which objective to ship, decided on the error-comm front.
+
+Cells: nbo at every beta of FRONT_BETAS under each objective of OBJECTIVE_FRONTS (Eq. 6, the
+team cost-to-go at three weights, the own one), on each (scene, run length) of
+OBJECTIVE_SCENES: two_uav and three_uav at their scenario's run length and at three times
+it, and two_uav from the far start. All on paired seeds. Read from them: each objective's
+front (mean error against mean comm, with SEM), and the error at matched comm levels,
+interpolated on each front run by run (:mod:`.fronts`), with its paired difference to the
+shipped objective.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..scenario import load_scenario
+from .fronts import FrontPoint, matched, sorted_front
+from .paper import SCENARIOS, nbo
+from .stats import CellRecords, tradeoff_point
+
+SHIPPED = "team, w = 0.1 (shipped)"
+OBJECTIVE_FRONTS = {
+    "Eq. 6 (no cost-to-go)": {"planner.ectg": "none"},
+    "team, w = 0.03": {"planner.ectg_weight": 0.03},
+    SHIPPED: {},
+    "team, w = 0.3": {"planner.ectg_weight": 0.3},
+    "own, w = 0.1": {"planner.ectg": "own"},
+}
+FRONT_BETAS = (1, 5, 20, 50, 100, 200)
+# (scene, run length as a multiple of the scenario's)
+OBJECTIVE_SCENES = (
+    ("two_uav", 1),
+    ("two_uav", 3),
+    ("three_uav", 1),
+    ("three_uav", 3),
+    ("two_uav_far_start", 1),
+)
+N_LEVELS = 5  # matched comm levels per front, evenly spaced where every front reaches
+
+
+def scene_steps(scene: str, steps: int | None) -> int:
+    """A scene's run length: ``steps`` (the pass's ``--steps``) or its scenario's."""
+    return steps or load_scenario(SCENARIOS / f"{scene}.yaml").steps
+
+
+def objective_cell(beta: float, objective: str, factor: int, base_steps: int) -> dict:
+    """A cell's overrides: nbo at ``beta`` under ``objective``, ``factor`` x the run length."""
+    over = {**nbo(beta), **OBJECTIVE_FRONTS[objective]}
+    if factor != 1:
+        over["steps"] = factor * base_steps
+    return over
+
+
+def objective_cells(steps: int | None) -> list[tuple[str, dict, int]]:
+    """Every (scene, overrides, run-length factor) the study needs."""
+    return [
+        (scene, objective_cell(b, name, factor, scene_steps(scene, steps)), factor)
+        for scene, factor in OBJECTIVE_SCENES
+        for name in OBJECTIVE_FRONTS
+        for b in FRONT_BETAS
+    ]
+
+
+def comm_levels(fronts: dict[str, list[FrontPoint]], n: int = N_LEVELS) -> list[float]:
+    """``n`` comm levels evenly spaced over the range every front covers (its ends
+    included), or none when the fronts do not overlap."""
+    ranges = [
+        (f[0].mean_comm, f[-1].mean_comm) for f in (sorted_front(v) for v in fronts.values()) if f
+    ]
+    if not ranges:
+        return []
+    lo, hi = max(r[0] for r in ranges), min(r[1] for r in ranges)
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        return []
+    return [float(x) for x in np.linspace(lo, hi, n)]
+
+
+def objective_results(cell: CellRecords, runs: int, steps: int | None) -> dict:
+    """Per (scene, run length): every objective's front (mean error and comm with SEM per
+    beta) and the error at matched comm levels with the paired difference to the shipped
+    objective, over the first ``runs`` runs of each cell."""
+    out = {"runs": runs, "betas": list(FRONT_BETAS), "panels": []}
+    for scene, factor in OBJECTIVE_SCENES:
+        base = scene_steps(scene, steps)
+        fronts, curves = {}, {}
+        for name in OBJECTIVE_FRONTS:
+            pts, front = [], []
+            for b in FRONT_BETAS:
+                recs = cell(scene, objective_cell(b, name, factor, base), runs)
+                if recs is None:
+                    continue
+                pts.append({"beta": b, **tradeoff_point(recs)})
+                front.append(FrontPoint.from_records(b, recs))
+            if front:
+                curves[name], fronts[name] = pts, front
+        if not fronts:
+            continue
+        levels = comm_levels(fronts)
+        table = matched(fronts, levels, SHIPPED) if SHIPPED in fronts else {}
+        out["panels"].append(
+            {
+                "scene": scene,
+                "steps": factor * base,
+                "factor": factor,
+                "fronts": curves,
+                "levels": levels,
+                "matched": {name: [vars(m) for m in rows] for name, rows in table.items()},
+            }
+        )
+    return out
+
+
+def objective_figures(results: dict, out: Path, small: Path | None) -> dict[str, Path]:
+    """One figure per (scene, run length): every objective's front with SEM bars."""
+    from .figures import _mean_points, _plt, save
+
+    plt = _plt()
+    figs = {}
+    for panel in results["panels"]:
+        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        for name, pts in panel["fronts"].items():
+            _mean_points(ax, pts, fmt="o-", ms=3, lw=1.0, label=name)
+        for level in panel["levels"]:
+            ax.axvline(level, color="0.8", lw=0.6, zorder=0)
+        ax.set_xlabel("mean communication cost")
+        ax.set_ylabel("mean location error [m^2]")
+        ax.set_title(
+            f"{panel['scene']}, {panel['steps']} steps: fronts over beta "
+            f"({results['runs']} paired runs per point)",
+            fontsize=9,
+        )
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+        fig.tight_layout()
+        key = f"fronts_{panel['scene']}_{panel['steps']}"
+        figs[key] = save(fig, out / f"{key}.png", small)
+    return figs
+
+
+def objective_markdown(results: dict, fmt) -> list[str]:
+    """The study's section: per panel, the error at matched comm levels per objective and
+    its paired difference to the shipped objective (mean +- SEM)."""
+    lines = [
+        "## Objectives on the error-comm front",
+        "",
+        f"{results['runs']} paired runs per point; betas {', '.join(map(str, results['betas']))}. "
+        "Error at each comm level interpolated on each objective's front run by run; "
+        f"difference: that objective minus the shipped one ({SHIPPED}) on the same seeds.",
+        "",
+    ]
+    for panel in results["panels"]:
+        lines += [f"### {panel['scene']}, {panel['steps']} steps", ""]
+        if not panel["levels"]:
+            lines += ["The fronts share no comm range.", ""]
+            continue
+        head = "| objective | " + " | ".join(f"comm {x:.2f}" for x in panel["levels"]) + " |"
+        lines += [head, "| --- |" + " --- |" * len(panel["levels"])]
+        for name, rows in panel["matched"].items():
+            cells = []
+            for m in rows:
+                if not math.isfinite(m["error"]):
+                    cells.append("-")
+                elif name == SHIPPED:
+                    cells.append(f"{fmt(m['error'], 1)} +- {fmt(m['error_sem'], 1)}")
+                else:
+                    cells.append(
+                        f"{fmt(m['error'], 1)} ({m['difference']:+.1f} +- "
+                        f"{fmt(m['difference_sem'], 1)})"
+                    )
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
