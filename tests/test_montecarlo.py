@@ -387,6 +387,34 @@ def test_objective_study_writes_fronts_matched_levels_and_figures(tmp_path, monk
     assert "## Objectives on the error-comm front" in (out / "summary.md").read_text()
 
 
+def test_budget_study_compares_budgets_with_the_fixed_beta_front(tmp_path, monkeypatch):
+    """The comm-budget study end to end on a smaller grid (two budgets, a two-beta front,
+    two_uav at its run length): each budget's row has its comm per agent, ratio, share
+    within 10 % and its difference to the front, and the cells ran with the budget key."""
+    from nbo_casadi.reproduction import budget_study as bs
+    from nbo_casadi.reproduction import main
+
+    monkeypatch.setattr(bs, "COMM_BUDGETS", (0.5, 2.0))
+    monkeypatch.setattr(bs, "FRONT_BETAS", (1, 200))
+    monkeypatch.setattr(bs, "BUDGET_SCENES", (("two_uav", 1),))
+    out = tmp_path / "budget"
+    argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "4", "--horizon", "2"]
+    assert main([*argv, "--workers", "1", "--quiet", "--only", "budget"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    (panel,) = summary["comm_budget"]["panels"]
+    assert panel["scene"] == "two_uav" and panel["steps"] == 4 and panel["n_uavs"] == 2
+    assert [r["budget"] for r in panel["budgets"]] == [0.5, 2.0]
+    for r in panel["budgets"]:
+        assert r["runs"] == 2 and r["comm_per_agent"] >= 0
+        assert r["ratio"] == pytest.approx(r["comm_per_agent"] / r["budget"])
+        assert 0.0 <= r["share_within"] <= 1.0
+    records = [json.loads(line) for line in (out / "two_uav" / "results.jsonl").open()]
+    budgets = {r["overrides"].get("planner.comm_budget") for r in records}
+    assert budgets == {None, 0.5, 2.0}
+    assert (out / "budget.png").stat().st_size > 0
+    assert "## A comm budget instead of beta" in (out / "summary.md").read_text()
+
+
 def test_reproduce_paper_run_counts_scale_the_papers_and_take_ours_outright():
     from nbo_casadi.reproduction import PAPER, cell_key, nbo, plan_cells, run_counts
 

@@ -27,7 +27,14 @@ comma list of their names; default: all of them):
 - ``network``: the question the paper leaves open, delayed and lost messages: delay d in
   {0, 1, 2, 4} steps and loss probability in {0, 0.2, 0.5} for nbo at beta 1 that books them
   and nbo that plans as if the network were perfect, fixed and greedy, on two_uav and
-  three_uav, and nbo's trade-off curve at d = 2 beside d = 0 (20 runs per cell).
+  three_uav, and nbo's trade-off curve at d = 2 beside d = 0 (20 runs per cell);
+- ``objectives``: which objective to ship: the error-comm front over beta of Eq. 6, the team
+  cost-to-go at w = 0.03, 0.1, 0.3 and the own one at 0.1, on two_uav and three_uav at their
+  run length and at 3x, and from the far start, with the error at matched comm levels
+  (20 paired runs per point);
+- ``budget``: agents that adapt their own beta to a comm budget C per agent and step
+  (``planner.comm_budget``), at several C on both scenes at 1x and 3x the run length:
+  whether they meet C, and their error against the fixed-beta front (20 runs per budget).
 
 Monte Carlo runs go through ``nbo_casadi.montecarlo`` (the engine of ``nbo-mc``): resumable
 results files under ``OUT/<scene>``, one per scenario file, holding the cells of every study
@@ -68,6 +75,7 @@ from ..montecarlo import (
     summarize_cells,
 )
 from ..scenario import SEARCHES, ScenarioError, load_scenario, parse_set
+from .budget_study import budget_figures, budget_results
 from .cost import full_size_estimate
 from .figures import paper_figures, tradeoff_figure, trajectory_figures
 from .network_study import network_figures, network_results
@@ -170,6 +178,10 @@ def _results(
     if "objectives" in selected:
         fronts = objective_results(cell, n["runs_objectives"], common.get("steps"))
         figs.update(objective_figures(fronts, out, small))
+    budget = None
+    if "budget" in selected:
+        budget = budget_results(cell, n["runs_budget"], common.get("steps"))
+        figs.update(budget_figures(budget, out, small))
     results = {
         "claims": claims,
         "targets": targets,
@@ -178,6 +190,7 @@ def _results(
         "sensitivity": sensitivity,
         "network": network,
         "objective_fronts": fronts,
+        "comm_budget": budget,
     }
     return results, figs
 

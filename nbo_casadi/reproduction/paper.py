@@ -24,9 +24,18 @@ PAPER = {
     "runs_sens": 20,  # not the paper's: per sensitivity cell
     "runs_network": 20,  # not the paper's: per cell of the delayed / lost messages study
     "runs_objectives": 20,  # not the paper's: per point of the objective study's fronts
+    "runs_budget": 20,  # not the paper's: per budget of the comm-budget study
     "H": 6,
 }
-STUDIES = ("trajectories", "paper", "tradeoff", "sensitivity", "network", "objectives")
+STUDIES = (
+    "trajectories",
+    "paper",
+    "tradeoff",
+    "sensitivity",
+    "network",
+    "objectives",
+    "budget",
+)
 STUDY_NAMES = {  # scene -> the name of its Monte Carlo study (results in OUT/<scene>)
     "two_uav": "paper_two_uav",
     "three_uav": "paper_three_uav",

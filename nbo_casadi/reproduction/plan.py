@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..montecarlo import Study, make_study
 from ..scenario import load_scenario
+from .budget_study import budget_cells
 from .network_study import NETWORK_SCENES, network_cells
 from .objective_study import objective_cells
 from .paper import (
@@ -149,6 +150,9 @@ def plan_cells(
     if "objectives" in selected:
         for scene, over, factor in objective_cells(steps):
             add(scene, over, "runs_objectives", factor)
+    if "budget" in selected:
+        for scene, over, factor in budget_cells(steps):
+            add(scene, over, "runs_budget", factor)
     if "sensitivity" in selected:
         for v in [None, *sensitivity_variants(base_steps)]:
             scene = "two_uav" if v is None else v["scene"]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..montecarlo import format_table
 from ..results import write_json
+from .budget_study import budget_markdown
 from .figures import SMALL_DPI
 from .network_study import network_markdown
 from .objective_study import objective_markdown
@@ -57,6 +58,7 @@ def summary_markdown(summary: dict) -> str:
             ("sens", "sensitivity", "sensitivity cell"),
             ("network", "network", "network-study cell"),
             ("objectives", "objectives", "objective-front point"),
+            ("budget", "budget", "comm budget"),
         )
         if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
     ]
@@ -197,6 +199,8 @@ def summary_markdown(summary: dict) -> str:
         lines += network_markdown(summary["network"], _fmt)
     if summary.get("objective_fronts"):
         lines += objective_markdown(summary["objective_fronts"], _fmt)
+    if summary.get("comm_budget"):
+        lines += budget_markdown(summary["comm_budget"], _fmt)
     lines += ["## Per cell", ""]
     for name, rows in summary["cells"].items():
         lines += [f"{name}:", "", "```", format_table(rows), "```", ""]
