@@ -128,6 +128,7 @@ def budget_figures(results: dict, out: Path, small: Path | None) -> dict[str, Pa
 
 
 def budget_markdown(results: dict, fmt) -> list[str]:
+    """The study's section of ``summary.md``: per panel, a row per budget."""
     lines = [
         "## A comm budget instead of beta",
         "",
