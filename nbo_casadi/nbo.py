@@ -48,7 +48,7 @@ from __future__ import annotations
 import functools
 import os
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from itertools import product
 
 import casadi as ca
@@ -77,13 +77,8 @@ SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 TINY_STEP_STATUS = "Search_Direction_Becomes_Too_Small"
 FEASIBLE_TOL = 1e-6
 # IPOPT started at a neighbour's solution: its primal-dual point kept (pushed off the bounds
-# by at most 1e-6) and the barrier parameter started near the end of a cold solve's path. A
-# warm start that has not converged in WARM_MAX_ITER iterations is abandoned for a cold
-# solve: near the neighbour it converges in a few, far from it (other messages move the
-# optimum) a cold start is cheaper.
-WARM_MAX_ITER = 10
+# by at most 1e-6) and the barrier parameter started near the end of a cold solve's path
 WARM_START_OPTIONS = {
-    "ipopt.max_iter": WARM_MAX_ITER,
     "ipopt.warm_start_init_point": "yes",
     "ipopt.mu_init": 1e-6,
     "ipopt.warm_start_bound_push": 1e-6,
@@ -197,7 +192,6 @@ class SolveResult:
     iterations: int
     seconds: float
     start: WarmStart | None = None  # this solution as a start for a neighbour (on success)
-    warm_abandoned: bool = False  # a warm start did not converge in time: solved cold
 
 
 @dataclass
@@ -340,25 +334,14 @@ class NBOProblem:
     def solve(self, p: np.ndarray, x0: np.ndarray, warm: WarmStart | None = None) -> SolveResult:
         """Solve with IPOPT from plan ``x0``, or, given ``warm`` (a neighbour's solution)
         and ``solver.warm_start`` on, from that primal-dual point with a small barrier
-        parameter (WARM_START_OPTIONS), and from ``x0`` after all when that has not
-        converged in WARM_MAX_ITER iterations (``warm_abandoned``; the iterations of both
-        count); never raises on solver failure."""
-        if warm is None or self.warm_solver is None:
-            return self._solve(self.solver, {"x0": self.nlp_x0(x0, p)}, p, x0)
-        start = time.perf_counter()
-        args = {"x0": warm.x, "lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
-        first = self._solve(self.warm_solver, args, p, x0)
-        if first.success:
-            return first
-        cold = self._solve(self.solver, {"x0": self.nlp_x0(x0, p)}, p, x0)
-        iterations = max(first.iterations, 0) + max(cold.iterations, 0)
-        seconds = time.perf_counter() - start
-        return replace(cold, iterations=iterations, seconds=seconds, warm_abandoned=True)
-
-    def _solve(self, solver, args: dict, p: np.ndarray, x0: np.ndarray) -> SolveResult:
-        """One IPOPT call from ``args`` (the start); the result judged as :meth:`solve` says."""
+        parameter (WARM_START_OPTIONS); never raises on solver failure."""
         start = time.perf_counter()
         bounds = {"lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if warm is not None and self.warm_solver is not None:
+            solver = self.warm_solver
+            args = {"x0": warm.x, "lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
+        else:
+            solver, args = self.solver, {"x0": self.nlp_x0(x0, p)}
         try:
             sol = solver(p=p, **args, **bounds)
             stats = solver.stats()

@@ -151,24 +151,21 @@ def solve_sequences(
     keep_all: bool = False,
 ) -> Plan:
     """Solve the NLP for each sequence, the first from ``x_guess`` and each later one from
-    the first solved candidate's solution (warm start; from ``x_guess`` again for the rest
-    once a warm start was abandoned, see :meth:`NBOProblem.solve`); return the best by true
-    cost."""
+    the first solved candidate's solution (warm start); return the best by true cost."""
     start = time.perf_counter()
     p_guess = problem.pack_params(inputs, CommParams.none(problem.structure))
     guess_positions = problem.positions(x_guess, p_guess)
     paths = plan_paths(guess_positions, problem.scenario.comm_range, agent)
     best: Plan | None = None
     failed, iterations, statuses, scored = 0, 0, set(), []
-    warm, warm_pays = None, True
+    warm = None
     for seq in sequences:
         comm = encode_comm(
             problem.structure, agent, seq, guess_positions, problem.scenario.comm_range, paths
         )
-        sol = problem.solve(problem.pack_params(inputs, comm), x_guess, warm if warm_pays else None)
+        sol = problem.solve(problem.pack_params(inputs, comm), x_guess, warm)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
-        warm_pays = warm_pays and not sol.warm_abandoned
         if not sol.success:
             failed += 1
             continue
@@ -468,9 +465,7 @@ def fast_search(
     The lowest true cost of the solved candidates wins. Every NLP has the relay paths fixed
     at the guess positions, as in :func:`exhaustive_search`. The first seed is solved from
     ``x_guess``; every later candidate from the primal-dual solution of the candidate whose
-    trajectory proposed it (``solver.warm_start``; off, all from ``x_guess``), until one
-    such warm start is abandoned (:meth:`NBOProblem.solve`): the rest start from
-    ``x_guess``."""
+    trajectory proposed it (``solver.warm_start``; off, all from ``x_guess``)."""
     start = time.perf_counter()
     frame = (
         AgentFrame(problem, inputs, agent) if AgentFrame.applies(problem, inputs, agent) else None
@@ -486,18 +481,16 @@ def fast_search(
 
     tried: dict[CommSequence, tuple | None] = {}
     failed, iterations, statuses, n_scored = 0, 0, set(), 0
-    warm_pays = True  # until a warm start is abandoned: then the rest start cold
 
     def solve(seq: CommSequence, parent: CommSequence | None = None):
         """Solve ``seq``'s NLP from x_guess, or from the solution of ``parent`` (the solved
-        candidate whose trajectory proposed it) when there is one and warm starts pay."""
-        nonlocal failed, iterations, warm_pays
+        candidate whose trajectory proposed it) when there is one."""
+        nonlocal failed, iterations
         comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range, guess_paths)
-        warm = tried[parent][0].start if warm_pays and tried.get(parent) is not None else None
+        warm = tried[parent][0].start if tried.get(parent) is not None else None
         sol = fp.solve(fp.pack_params(fin, comm), xg, warm)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
-        warm_pays = warm_pays and not sol.warm_abandoned
         if not sol.success:
             failed += 1
             tried[seq] = None

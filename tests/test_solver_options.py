@@ -11,7 +11,6 @@ Hessians in test_nbo.py, compiled against uncompiled in test_compile.py.)
 from __future__ import annotations
 
 import os
-from dataclasses import replace as dc_replace
 
 import numpy as np
 import pytest
@@ -26,7 +25,7 @@ from nbo_casadi.nbo import (
 )
 from nbo_casadi.policies import view_inputs
 from nbo_casadi.scenario import load_scenario, replace
-from nbo_casadi.search import SEARCHES, AgentFrame
+from nbo_casadi.search import AgentFrame
 from nbo_casadi.simulation import advance, run, start, views
 
 from .conftest import SCENARIOS
@@ -84,52 +83,6 @@ def test_a_warm_started_candidate_reaches_the_reference_optimum(separation):
             compared += 1
     assert compared >= 2 * 26  # both agents, every other sequence (27 at H = 3, L = 1)
     assert warm_iterations < 0.8 * cold_iterations
-
-
-def test_a_warm_start_that_does_not_converge_in_time_is_abandoned_for_a_cold_solve():
-    """A warm start far from the optimum (every control at its bound, multipliers zero) has
-    not converged in WARM_MAX_ITER iterations: the solve is the cold one from the plan, with
-    both solves' iterations counted."""
-    sc = _shipped(**{"planner.beta": 50.0})
-    state = start(sc)
-    advance(state)
-    problem, params, x_guess = _frame_cases(sc, views(state))[0]
-    cold = problem.solve(params[1], x_guess)
-    controls = problem.controls(x_guess)
-    far_x = problem.rollout(problem.states(x_guess)[:, 0], np.sign(controls + 0.5) * [3.0, 0.8])
-    far = nbo.WarmStart(
-        problem.nlp_x0(far_x, params[1]), np.zeros(len(problem.lbx)), np.zeros(len(problem.lbg))
-    )
-    warm = problem.solve(params[1], x_guess, far)
-    assert warm.warm_abandoned and warm.success
-    assert warm.objective == cold.objective and np.array_equal(warm.x, cold.x)
-    assert warm.iterations == nbo.WARM_MAX_ITER + cold.iterations
-    near = problem.solve(params[1], x_guess, cold.start)  # at its own optimum: converges
-    assert not near.warm_abandoned and near.iterations < nbo.WARM_MAX_ITER
-
-
-@pytest.mark.parametrize("search", ["fast", "exhaustive"])
-def test_after_an_abandoned_warm_start_a_decision_starts_its_candidates_cold(monkeypatch, search):
-    """Both searches pass no warm start once one was abandoned in the decision."""
-    sc = _shipped(**{"planner.beta": 50.0})
-    state = start(sc)
-    advance(state)
-    view = views(state)[0]
-    problem = build_problem(sc, ProblemStructure(2, 2, 3, 1))
-    inputs = view_inputs(view, sc.beta, booked_share=sc.booked_share)
-    x_guess = problem.initial_guess(view.uav_states, view.previous_plan)
-    real, calls = nbo.NBOProblem.solve, []
-
-    def solve(self, p, x0, warm=None):
-        result = real(self, p, x0, warm)
-        calls.append(warm is not None)
-        if warm is not None and sum(calls) == 1:  # the decision's first warm start
-            return dc_replace(result, warm_abandoned=True)
-        return result
-
-    monkeypatch.setattr(nbo.NBOProblem, "solve", solve)
-    SEARCHES[search](problem, inputs, view.agent, view.step, x_guess)
-    assert calls.count(True) == 1 and calls.index(True) >= 1 and len(calls) >= 3
 
 
 def test_warm_starts_leave_the_closed_loop_unchanged():
