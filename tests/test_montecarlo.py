@@ -415,6 +415,20 @@ def test_budget_study_compares_budgets_with_the_fixed_beta_front(tmp_path, monke
     assert "## A comm budget instead of beta" in (out / "summary.md").read_text()
 
 
+def test_fig9_study_runs_its_cells_and_states_a_window_verdict(tmp_path):
+    from nbo_casadi.reproduction import main
+    from nbo_casadi.reproduction.fig9_study import FIG9_BETAS
+
+    out = tmp_path / "fig9"
+    argv = ["--out", str(out), "--runs-scale", "0.01", "--steps", "2", "--horizon", "2"]
+    assert main([*argv, "--workers", "1", "--quiet", "--only", "fig9"]) == 0
+    res = json.loads((out / "summary.json").read_text())["fig9_window"]
+    assert [r["beta"] for r in res["rows"]] == list(FIG9_BETAS)
+    assert all(r["comm"]["runs"] == r["error"]["runs"] == 2 for r in res["rows"])
+    assert res["window"] in ("yes", "no", "undecided")
+    assert "## Fig 9, settled" in (out / "summary.md").read_text()
+
+
 def test_reproduce_paper_run_counts_scale_the_papers_and_take_ours_outright():
     from nbo_casadi.reproduction import PAPER, cell_key, nbo, plan_cells, run_counts
 

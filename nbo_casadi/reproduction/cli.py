@@ -34,7 +34,10 @@ comma list of their names; default: all of them):
   (20 paired runs per point);
 - ``budget``: agents that adapt their own beta to a comm budget C per agent and step
   (``planner.comm_budget``), at several C on both scenes at 1x and 3x the run length:
-  whether they meet C, and their error against the fixed-beta front (20 runs per budget).
+  whether they meet C, and their error against the fixed-beta front (20 runs per budget);
+- ``fig9``: three_uav at beta 60, 70, 80, 90 against fixed, 50 paired runs each: whether a
+  beta uses at most half of fixed's comm for at most 1.1x its error, with paired one-sided
+  95 % bounds.
 
 Monte Carlo runs go through ``nbo_casadi.montecarlo`` (the engine of ``nbo-mc``): resumable
 results files under ``OUT/<scene>``, one per scenario file, holding the cells of every study
@@ -77,6 +80,7 @@ from ..montecarlo import (
 from ..scenario import SEARCHES, ScenarioError, load_scenario, parse_set
 from .budget_study import budget_figures, budget_results
 from .cost import full_size_estimate
+from .fig9_study import fig9_results
 from .figures import paper_figures, tradeoff_figure, trajectory_figures
 from .network_study import network_figures, network_results
 from .objective_study import objective_figures, objective_results
@@ -178,6 +182,7 @@ def _results(
     if "objectives" in selected:
         fronts = objective_results(cell, n["runs_objectives"], common.get("steps"))
         figs.update(objective_figures(fronts, out, small))
+    fig9 = fig9_results(cell, n["runs_fig9"]) if "fig9" in selected else None
     budget = None
     if "budget" in selected:
         budget = budget_results(cell, n["runs_budget"], common.get("steps"))
@@ -191,6 +196,7 @@ def _results(
         "network": network,
         "objective_fronts": fronts,
         "comm_budget": budget,
+        "fig9_window": fig9,
     }
     return results, figs
 

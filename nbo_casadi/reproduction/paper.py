@@ -25,6 +25,7 @@ PAPER = {
     "runs_network": 20,  # not the paper's: per cell of the delayed / lost messages study
     "runs_objectives": 20,  # not the paper's: per point of the objective study's fronts
     "runs_budget": 20,  # not the paper's: per budget of the comm-budget study
+    "runs_fig9": 50,  # per cell of the Fig 9 window study (as the paper's Fig 9)
     "H": 6,
 }
 STUDIES = (
@@ -35,6 +36,7 @@ STUDIES = (
     "network",
     "objectives",
     "budget",
+    "fig9",
 )
 STUDY_NAMES = {  # scene -> the name of its Monte Carlo study (results in OUT/<scene>)
     "two_uav": "paper_two_uav",

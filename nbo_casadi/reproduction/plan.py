@@ -11,6 +11,7 @@ from pathlib import Path
 from ..montecarlo import Study, make_study
 from ..scenario import load_scenario
 from .budget_study import budget_cells
+from .fig9_study import fig9_cells
 from .network_study import NETWORK_SCENES, network_cells
 from .objective_study import objective_cells
 from .paper import (
@@ -153,6 +154,9 @@ def plan_cells(
     if "budget" in selected:
         for scene, over, factor in budget_cells(steps):
             add(scene, over, "runs_budget", factor)
+    if "fig9" in selected:
+        for over in fig9_cells():
+            add("three_uav", over, "runs_fig9")
     if "sensitivity" in selected:
         for v in [None, *sensitivity_variants(base_steps)]:
             scene = "two_uav" if v is None else v["scene"]

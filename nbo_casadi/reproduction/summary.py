@@ -12,6 +12,7 @@ from pathlib import Path
 from ..montecarlo import format_table
 from ..results import write_json
 from .budget_study import budget_markdown
+from .fig9_study import fig9_markdown
 from .figures import SMALL_DPI
 from .network_study import network_markdown
 from .objective_study import objective_markdown
@@ -59,6 +60,7 @@ def summary_markdown(summary: dict) -> str:
             ("network", "network", "network-study cell"),
             ("objectives", "objectives", "objective-front point"),
             ("budget", "budget", "comm budget"),
+            ("fig9", "fig9", "Fig 9 window cell"),
         )
         if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
     ]
@@ -201,6 +203,8 @@ def summary_markdown(summary: dict) -> str:
         lines += objective_markdown(summary["objective_fronts"], _fmt)
     if summary.get("comm_budget"):
         lines += budget_markdown(summary["comm_budget"], _fmt)
+    if summary.get("fig9_window"):
+        lines += fig9_markdown(summary["fig9_window"], _fmt)
     lines += ["## Per cell", ""]
     for name, rows in summary["cells"].items():
         lines += [f"{name}:", "", "```", format_table(rows), "```", ""]
