@@ -196,7 +196,7 @@ REFERENCE_SOLVER = {"solver.warm_start": False, "solver.tol": 1e-8, "solver.acce
 
 def _quality_item(item):
     """The fast search at each budget against the exact reference: exhaustive with every
-    candidate solved from the warm-start plan (``solver.warm_start`` off)."""
+    candidate solved from the warm-start plan to tol 1e-8 (REFERENCE_SOLVER)."""
     sc, view = item
     exact = decide(exhaustive_search, replace(sc, **REFERENCE_SOLVER), view)
     fast = {b: decide(functools.partial(fast_search, max_solves=b), sc, view) for b in BUDGETS}

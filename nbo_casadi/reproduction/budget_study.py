@@ -19,8 +19,8 @@ import numpy as np
 from ..scenario import load_scenario
 from .fronts import FrontPoint, error_at
 from .objective_study import FRONT_BETAS, SHIPPED, objective_cell, scene_steps
-from .paper import COMM, ERR, SCENARIOS, nbo
-from .stats import CellRecords, ok
+from .paper import SCENARIOS, nbo
+from .stats import CellRecords, mean_sem
 
 COMM_BUDGETS = (0.25, 0.5, 1.0, 1.5, 2.0)  # C: mean comm cost per agent and step
 BUDGET_SCENES = (("two_uav", 1), ("two_uav", 3), ("three_uav", 1), ("three_uav", 3))
@@ -67,28 +67,27 @@ def budget_results(cell: CellRecords, runs: int, steps: int | None) -> dict:
             recs = cell(scene, budget_cell(c, factor, base), runs)
             if recs is None:
                 continue
-            done = ok(recs)
-            per_agent = np.array([r["metrics"][COMM] / n_uavs for r in done], float)
-            errors = {r["index"]: r["metrics"][ERR] for r in done}
+            runs_of = FrontPoint.from_records(c, recs)  # error and comm by run index
+            per_agent = np.array(list(runs_of.comm.values()), float) / n_uavs
+            comm, _ = mean_sem(per_agent)
             row = {
                 "budget": c,
-                "runs": len(done),
-                "comm_per_agent": float(per_agent.mean()) if done else float("nan"),
-                "ratio": float(per_agent.mean() / c) if done else float("nan"),
+                "runs": len(runs_of.error),
+                "comm_per_agent": comm,
+                "ratio": comm / c,
                 "share_within": float(np.mean(np.abs(per_agent / c - 1.0) <= MEET_TOL))
-                if done
+                if per_agent.size
                 else float("nan"),
-                "error": float(np.mean(list(errors.values()))) if done else float("nan"),
+                "error": runs_of.mean_error,
                 "vs_front": float("nan"),
                 "vs_front_sem": float("nan"),
             }
-            at = error_at(front, row["comm_per_agent"] * n_uavs) if front and done else None
+            at = error_at(front, comm * n_uavs) if front and per_agent.size else None
             if at:
-                diff = [errors[i] - at[i] for i in sorted(set(errors) & set(at))]
-                if diff:
-                    row["vs_front"] = float(np.mean(diff))
-                    if len(diff) > 1:
-                        row["vs_front_sem"] = float(np.std(diff, ddof=1) / math.sqrt(len(diff)))
+                common = sorted(set(runs_of.error) & set(at))
+                if common:
+                    diffs = [runs_of.error[i] - at[i] for i in common]
+                    row["vs_front"], row["vs_front_sem"] = mean_sem(diffs)
             rows.append(row)
         if rows:
             out["panels"].append(

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from .paper import COMM, ERR, FIXED, nbo
-from .stats import CellRecords, paired
+from .stats import CellRecords, mean_sem, paired
 
 FIG9_BETAS = (60, 70, 80, 90)
 COMM_SHARE, ERROR_FACTOR = 0.5, 1.1
@@ -35,9 +35,7 @@ def _condition(a: np.ndarray, b: np.ndarray, factor: float) -> dict:
     """Mean and SEM of a - factor b over paired runs, and its verdict (met / missed /
     undecided at one-sided 95 %)."""
     d = a - factor * b
-    n = int(d.size)
-    mean = float(d.mean()) if n else float("nan")
-    sem = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+    mean, sem = mean_sem(d)
     if not (math.isfinite(mean) and math.isfinite(sem)):
         verdict = "undecided"
     elif mean + Z95 * sem <= 0:
@@ -46,7 +44,7 @@ def _condition(a: np.ndarray, b: np.ndarray, factor: float) -> dict:
         verdict = "missed"
     else:
         verdict = "undecided"
-    return {"runs": n, "mean": mean, "sem": sem, "verdict": verdict}
+    return {"runs": int(d.size), "mean": mean, "sem": sem, "verdict": verdict}
 
 
 def fig9_results(cell: CellRecords, runs: int) -> dict:
@@ -57,15 +55,13 @@ def fig9_results(cell: CellRecords, runs: int) -> dict:
         recs = cell("three_uav", nbo(b), runs)
         if recs is None or fixed is None:
             continue
-        comm = _condition(*paired(recs, fixed, COMM), COMM_SHARE)
-        error = _condition(*paired(recs, fixed, ERR), ERROR_FACTOR)
-        ec, ef = paired(recs, fixed, ERR)
         cc, cf = paired(recs, fixed, COMM)
+        ec, ef = paired(recs, fixed, ERR)
         rows.append(
             {
                 "beta": b,
-                "comm": comm,
-                "error": error,
+                "comm": _condition(cc, cf, COMM_SHARE),
+                "error": _condition(ec, ef, ERROR_FACTOR),
                 "comm_ratio": float(cc.mean() / cf.mean()) if cf.size else float("nan"),
                 "error_ratio": float(ec.mean() / ef.mean()) if ef.size else float("nan"),
             }

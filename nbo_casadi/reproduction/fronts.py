@@ -15,14 +15,13 @@ same seeds), with the standard error of the mean paired difference.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .paper import COMM, ERR
-from .stats import ok
+from .stats import mean_sem, ok
 
 
 @dataclass(frozen=True)
@@ -95,14 +94,6 @@ class Matched:
     runs: int = 0
 
 
-def _mean_sem(values: Sequence[float]) -> tuple[float, float]:
-    v = np.asarray(values, float)
-    if v.size == 0:
-        return float("nan"), float("nan")
-    s = float(np.std(v, ddof=1) / math.sqrt(v.size)) if v.size > 1 else float("nan")
-    return float(v.mean()), s
-
-
 def matched(
     fronts: dict[str, Sequence[FrontPoint]], levels: Sequence[float], reference: str
 ) -> dict[str, list[Matched]]:
@@ -116,13 +107,13 @@ def matched(
             if mine is None:
                 rows.append(Matched(level, float("nan"), float("nan")))
                 continue
-            err, err_sem = _mean_sem(list(mine.values()))
+            err, err_sem = mean_sem(list(mine.values()))
             ref = None if name == reference else error_at(fronts[reference], level)
             if ref is None:
                 rows.append(Matched(level, err, err_sem, runs=len(mine)))
                 continue
             common = sorted(set(mine) & set(ref))
-            diff, diff_sem = _mean_sem([mine[i] - ref[i] for i in common])
+            diff, diff_sem = mean_sem([mine[i] - ref[i] for i in common])
             rows.append(Matched(level, err, err_sem, diff, diff_sem, len(common)))
         out[name] = rows
     return out

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .paper import COMM, ERR, FIXED, GREEDY, TRADEOFF_BETAS, nbo
-from .stats import CellRecords, mean, paired, tradeoff_point
+from .stats import CellRecords, mean, mean_sem, paired, tradeoff_point
 
 NETWORK_SCENES = ("two_uav", "three_uav")
 NETWORK_DELAYS = (0, 1, 2, 4)
@@ -71,13 +71,9 @@ def _paired_difference(a: list[dict], b: list[dict], metric: str) -> dict:
     """Mean and SEM of a - b over the shared seeds, and the share of seeds where a < b."""
     va, vb = paired(a, b, metric)
     diff = va - vb
-    n = int(diff.size)
-    return {
-        "runs": n,
-        "mean": float(diff.mean()) if n else float("nan"),
-        "sem": float(diff.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan"),
-        "share_lower": float(np.mean(diff < 0)) if n else float("nan"),
-    }
+    m, s = mean_sem(diff)
+    share = float(np.mean(diff < 0)) if diff.size else float("nan")
+    return {"runs": int(diff.size), "mean": m, "sem": s, "share_lower": share}
 
 
 def _paired(a: list[dict], b: list[dict]) -> dict:

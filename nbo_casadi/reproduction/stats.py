@@ -30,16 +30,21 @@ def values(recs: list[dict], metric: str) -> list[float]:
     return [r["metrics"][metric] for r in ok(recs)]
 
 
+def mean_sem(sample) -> tuple[float, float]:
+    """Mean of a sample (nan if empty) and its standard error (nan with fewer than two)."""
+    v = np.asarray(sample, float)
+    m = float(v.mean()) if v.size else float("nan")
+    return m, float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else float("nan")
+
+
 def mean(recs: list[dict], metric: str) -> float:
     """Mean of ``metric`` over the finished runs (nan if none)."""
-    vals = values(recs, metric)
-    return float(np.mean(vals)) if vals else float("nan")
+    return mean_sem(values(recs, metric))[0]
 
 
 def sem(recs: list[dict], metric: str) -> float:
     """Standard error of that mean (nan with fewer than two runs)."""
-    vals = values(recs, metric)
-    return float(np.std(vals, ddof=1) / math.sqrt(len(vals))) if len(vals) > 1 else float("nan")
+    return mean_sem(values(recs, metric))[1]
 
 
 def ratio(a: float, b: float) -> float:
