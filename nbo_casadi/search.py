@@ -441,6 +441,25 @@ class SequenceScorer:
         return sorted(self.seen, key=self.seen.get)
 
 
+# the largest relative change of the parent's objective at its solution for which a
+# candidate is warm-started from it (docs/performance.md: beyond it a cold start from the
+# guess takes fewer IPOPT iterations)
+WARM_START_MAX_CHANGE = 0.08
+
+
+def warm_start_applies(
+    problem: NBOProblem, x_parent: np.ndarray, p_parent: np.ndarray, p: np.ndarray
+) -> bool:
+    """True when a candidate with parameters p is near the solved parent (x*, p_parent):
+    |J(x*, p) - J(x*, p_parent)| <= WARM_START_MAX_CHANGE |J(x*, p_parent)|. A warm start
+    (small barrier parameter) pays for a small move of the optimum; when the comm
+    parameters reshape the objective (e.g. "talk every step" at a high beta, where the UAVs
+    close in), IPOPT crawls from the parent's point and a cold start is faster."""
+    j = np.asarray(_objective_map(problem, 2)(x_parent, np.column_stack([p_parent, p])))
+    j_parent, j_candidate = j.ravel()
+    return abs(j_candidate - j_parent) <= WARM_START_MAX_CHANGE * abs(j_parent)
+
+
 def fast_search(
     problem: NBOProblem,
     inputs: PlanInputs,
@@ -465,7 +484,8 @@ def fast_search(
     The lowest true cost of the solved candidates wins. Every NLP has the relay paths fixed
     at the guess positions, as in :func:`exhaustive_search`. The first seed is solved from
     ``x_guess``; every later candidate from the primal-dual solution of the candidate whose
-    trajectory proposed it (``solver.warm_start``; off, all from ``x_guess``)."""
+    trajectory proposed it when that is near (:func:`warm_start_applies`), else from
+    ``x_guess`` (``solver.warm_start`` off: all from ``x_guess``)."""
     start = time.perf_counter()
     frame = (
         AgentFrame(problem, inputs, agent) if AgentFrame.applies(problem, inputs, agent) else None
@@ -480,15 +500,21 @@ def fast_search(
     guess_paths = plan_paths(guess_positions, sc.comm_range, fagent)
 
     tried: dict[CommSequence, tuple | None] = {}
+    params: dict[CommSequence, np.ndarray] = {}
     failed, iterations, statuses, n_scored = 0, 0, set(), 0
 
     def solve(seq: CommSequence, parent: CommSequence | None = None):
         """Solve ``seq``'s NLP from x_guess, or from the solution of ``parent`` (the solved
-        candidate whose trajectory proposed it) when there is one."""
+        candidate whose trajectory proposed it) when there is one and it is near
+        (:func:`warm_start_applies`)."""
         nonlocal failed, iterations
         comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range, guess_paths)
-        warm = tried[parent][0].start if tried.get(parent) is not None else None
-        sol = fp.solve(fp.pack_params(fin, comm), xg, warm)
+        p = params[seq] = fp.pack_params(fin, comm)
+        warm = None
+        if tried.get(parent) is not None:
+            near = warm_start_applies(fp, tried[parent][0].x, params[parent], p)
+            warm = tried[parent][0].start if near else None
+        sol = fp.solve(p, xg, warm)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
         if not sol.success:

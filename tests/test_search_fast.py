@@ -195,3 +195,53 @@ def test_explore_margin_only_cuts_runner_up_solves(scene):
     assert plans[np.inf].n_candidates == default_budget == 3
     for plan in plans.values():
         assert plan.cost <= exact.cost * (1 + GAP) + 1e-9
+
+
+@pytest.mark.parametrize(
+    "beta, n_messages, near",
+    [(1.0, 3, False), (100.0, 1, True)],
+)
+def test_warm_start_rule_is_the_relative_objective_change(scene, beta, n_messages, near):
+    """warm_start_applies compares J at the parent's solution under the candidate's and the
+    parent's parameters: checked against J evaluated directly, for messages after the
+    silent plan. At this start the tracks are uncertain: three messages at beta 1 cut J by
+    a quarter (far: cold start); one message at beta 100 costs about what it gains (near)."""
+    from nbo_casadi import search
+
+    problem, inputs, x0 = _case(scene, 0, beta)
+    st = problem.structure
+    positions = problem.positions(x0, problem.pack_params(inputs, CommParams.none(st)))
+    p_silent = problem.pack_params(inputs, CommParams.none(st))
+    talk = tuple((1, 0) if k < n_messages else None for k in range(st.horizon))
+    p_talk = problem.pack_params(
+        inputs, encode_comm(st, 0, talk, positions, problem.scenario.comm_range)
+    )
+    parent = problem.solve(p_silent, x0)
+    assert parent.success
+    j_parent, j_talk = (problem.objective(parent.x, p) for p in (p_silent, p_talk))
+    change = abs(j_talk - j_parent) / abs(j_parent)
+    assert abs(change - search.WARM_START_MAX_CHANGE) > 1e-3  # not a borderline case
+    want = change <= search.WARM_START_MAX_CHANGE
+    assert search.warm_start_applies(problem, parent.x, p_silent, p_talk) == want
+    assert search.warm_start_applies(problem, parent.x, p_silent, p_silent)
+    assert want == near
+
+
+def test_warm_start_rule_leaves_the_decisions_unchanged(scene, monkeypatch):
+    """The rule only picks where IPOPT starts: a short run at beta 50 makes the same
+    decisions (sequences, controls to 1e-6) as one that warm-starts every candidate."""
+    from nbo_casadi import search
+    from nbo_casadi.simulation import run
+
+    fast = replace(scene, steps=4, **{"planner.search": "fast", "planner.beta": 50.0})
+
+    def key(result):
+        return [[(d["sequence"], d["control"]) for d in s["decisions"]] for s in result.steps]
+
+    ruled = key(run(fast))
+    monkeypatch.setattr(search, "WARM_START_MAX_CHANGE", np.inf)
+    always = key(run(fast))
+    assert [[s for s, _ in step] for step in ruled] == [[s for s, _ in step] for step in always]
+    for a, b in zip(ruled, always, strict=True):
+        for (_, ca_), (_, cb) in zip(a, b, strict=True):
+            assert np.allclose(ca_, cb, atol=1e-6)
