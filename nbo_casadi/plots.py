@@ -66,7 +66,7 @@ def plot_trajectories(
         ax.set_title(title)
     path = Path(path)
     if own:
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.12, right=0.97, bottom=0.08, top=0.95)
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return path
@@ -114,7 +114,10 @@ def plot_report(
     covariance trace and the comm cost; steps closer than the separation in red."""
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig = plt.figure(figsize=(9.0, 11.0))
-    grid = fig.add_gridspec(4, 1, height_ratios=[3.2, 1, 1, 1])
+    grid = fig.add_gridspec(
+        4, 1, height_ratios=[3.2, 1, 1, 1], left=0.09, right=0.98, bottom=0.045, top=0.965
+    )
+    grid.update(hspace=0.3)
     ax = fig.add_subplot(grid[0])
     _draw_messages(ax, step_log, colors)
     plot_trajectories(step_log, path, title=title, ax=ax)
@@ -154,7 +157,6 @@ def plot_report(
             fontsize=8,
             color="red",
         )
-    fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=100)
     plt.close(fig)
