@@ -142,6 +142,26 @@ def retry_separation(
     return 1
 
 
+# the largest relative rise of the parent's objective at its solution for which a candidate
+# is warm-started from it (docs/performance.md: beyond it a cold start from the guess takes
+# fewer IPOPT iterations)
+WARM_START_MAX_RISE = 0.08
+
+
+def warm_start_applies(
+    problem: NBOProblem, x_parent: np.ndarray, p_parent: np.ndarray, p: np.ndarray
+) -> bool:
+    """True when a candidate with parameters p is near the solved parent (x*, p_parent):
+    J(x*, p) - J(x*, p_parent) <= WARM_START_MAX_RISE |J(x*, p_parent)|. A candidate that
+    costs less at the parent's point (its messages inform the same trajectory) is refined
+    from there; one that costs much more (e.g. "talk every step" at a high beta, whose
+    optimum has the UAVs close in to make the messages cheap) has its optimum far away,
+    where IPOPT's warm start (small barrier parameter) crawls and a cold start is faster."""
+    j = np.asarray(_objective_map(problem, 2)(x_parent, np.column_stack([p_parent, p])))
+    j_parent, j_candidate = j.ravel()
+    return j_candidate - j_parent <= WARM_START_MAX_RISE * abs(j_parent)
+
+
 def solve_sequences(
     problem: NBOProblem,
     inputs: PlanInputs,
@@ -151,25 +171,28 @@ def solve_sequences(
     keep_all: bool = False,
 ) -> Plan:
     """Solve the NLP for each sequence, the first from ``x_guess`` and each later one from
-    the first solved candidate's solution (warm start); return the best by true cost."""
+    the first solved candidate's solution when it is near (:func:`warm_start_applies`),
+    else from ``x_guess``; return the best by true cost."""
     start = time.perf_counter()
     p_guess = problem.pack_params(inputs, CommParams.none(problem.structure))
     guess_positions = problem.positions(x_guess, p_guess)
     paths = plan_paths(guess_positions, problem.scenario.comm_range, agent)
     best: Plan | None = None
     failed, iterations, statuses, scored = 0, 0, set(), []
-    warm = None
+    first = None  # (solution, parameters) of the first solved candidate
     for seq in sequences:
         comm = encode_comm(
             problem.structure, agent, seq, guess_positions, problem.scenario.comm_range, paths
         )
-        sol = problem.solve(problem.pack_params(inputs, comm), x_guess, warm)
+        p = problem.pack_params(inputs, comm)
+        near = first is not None and warm_start_applies(problem, first[0].x, first[1], p)
+        sol = problem.solve(p, x_guess, first[0].start if near else None)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
         if not sol.success:
             failed += 1
             continue
-        warm = warm or sol.start
+        first = first or (sol, p)
         cost, terms = true_cost(problem, sol.x, inputs, agent, seq)
         if keep_all:
             scored.append((seq, cost))
@@ -439,25 +462,6 @@ class SequenceScorer:
     def ranked(self) -> list[tuple[int, ...]]:
         """Every sequence evaluated so far, cheapest first."""
         return sorted(self.seen, key=self.seen.get)
-
-
-# the largest relative change of the parent's objective at its solution for which a
-# candidate is warm-started from it (docs/performance.md: beyond it a cold start from the
-# guess takes fewer IPOPT iterations)
-WARM_START_MAX_CHANGE = 0.08
-
-
-def warm_start_applies(
-    problem: NBOProblem, x_parent: np.ndarray, p_parent: np.ndarray, p: np.ndarray
-) -> bool:
-    """True when a candidate with parameters p is near the solved parent (x*, p_parent):
-    |J(x*, p) - J(x*, p_parent)| <= WARM_START_MAX_CHANGE |J(x*, p_parent)|. A warm start
-    (small barrier parameter) pays for a small move of the optimum; when the comm
-    parameters reshape the objective (e.g. "talk every step" at a high beta, where the UAVs
-    close in), IPOPT crawls from the parent's point and a cold start is faster."""
-    j = np.asarray(_objective_map(problem, 2)(x_parent, np.column_stack([p_parent, p])))
-    j_parent, j_candidate = j.ravel()
-    return abs(j_candidate - j_parent) <= WARM_START_MAX_CHANGE * abs(j_parent)
 
 
 def fast_search(

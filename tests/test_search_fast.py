@@ -199,13 +199,14 @@ def test_explore_margin_only_cuts_runner_up_solves(scene):
 
 @pytest.mark.parametrize(
     "beta, n_messages, near",
-    [(1.0, 3, False), (100.0, 1, True)],
+    [(1.0, 3, True), (100.0, 1, True), (100.0, 3, False)],
 )
-def test_warm_start_rule_is_the_relative_objective_change(scene, beta, n_messages, near):
+def test_warm_start_rule_is_the_relative_rise_of_the_objective(scene, beta, n_messages, near):
     """warm_start_applies compares J at the parent's solution under the candidate's and the
     parent's parameters: checked against J evaluated directly, for messages after the
-    silent plan. At this start the tracks are uncertain: three messages at beta 1 cut J by
-    a quarter (far: cold start); one message at beta 100 costs about what it gains (near)."""
+    silent plan. At this start the tracks are uncertain: three messages at beta 1 cut J by a
+    quarter (near); one at beta 100 costs about what it gains (+1 %, near); three at beta
+    100 raise J by 12 % (far: cold start)."""
     from nbo_casadi import search
 
     problem, inputs, x0 = _case(scene, 0, beta)
@@ -219,9 +220,9 @@ def test_warm_start_rule_is_the_relative_objective_change(scene, beta, n_message
     parent = problem.solve(p_silent, x0)
     assert parent.success
     j_parent, j_talk = (problem.objective(parent.x, p) for p in (p_silent, p_talk))
-    change = abs(j_talk - j_parent) / abs(j_parent)
-    assert abs(change - search.WARM_START_MAX_CHANGE) > 1e-3  # not a borderline case
-    want = change <= search.WARM_START_MAX_CHANGE
+    rise = (j_talk - j_parent) / abs(j_parent)
+    assert abs(rise - search.WARM_START_MAX_RISE) > 1e-3  # not a borderline case
+    want = rise <= search.WARM_START_MAX_RISE
     assert search.warm_start_applies(problem, parent.x, p_silent, p_talk) == want
     assert search.warm_start_applies(problem, parent.x, p_silent, p_silent)
     assert want == near
@@ -239,7 +240,7 @@ def test_warm_start_rule_leaves_the_decisions_unchanged(scene, monkeypatch):
         return [[(d["sequence"], d["control"]) for d in s["decisions"]] for s in result.steps]
 
     ruled = key(run(fast))
-    monkeypatch.setattr(search, "WARM_START_MAX_CHANGE", np.inf)
+    monkeypatch.setattr(search, "WARM_START_MAX_RISE", np.inf)
     always = key(run(fast))
     assert [[s for s, _ in step] for step in ruled] == [[s for s, _ in step] for step in always]
     for a, b in zip(ruled, always, strict=True):
