@@ -587,7 +587,15 @@ def fast_search(
         best = Plan.all_failed(statuses)
     else:
         seq, (sol, cost, terms) = incumbent
-        best = Plan(sol.x, cost, seq, sol.status, 0, 0, 0, 0.0, terms)
+        x = sol.x
+        # a sequence scored on a solved trajectory is a plan too (that trajectory, those
+        # messages, its true cost known): the cheapest wins where it undercuts the solves
+        for parent, scorer in searched.items():
+            indices, value = min(scorer.seen.items(), key=lambda item: item[1])
+            if value < cost - 1e-12 * abs(cost):
+                seq, x, sol = scorer.sequence(indices), scorer.x, tried[parent][0]
+                cost, terms = true_cost(fp, x, fin, fagent, seq)
+        best = Plan(x, cost, seq, sol.status, 0, 0, 0, 0.0, terms)
         best.mark_separation(fp, fp.pack_params(fin, CommParams.none(st)))
     best.n_candidates, best.n_failed, best.iterations = len(tried), failed, iterations
     best.n_scored = n_scored

@@ -246,3 +246,16 @@ def test_warm_start_rule_leaves_the_decisions_unchanged(scene, monkeypatch):
     for a, b in zip(ruled, always, strict=True):
         for (_, ca_), (_, cb) in zip(a, b, strict=True):
             assert np.allclose(ca_, cb, atol=1e-6)
+
+
+@pytest.mark.parametrize("budget", [1, 2, 3])
+def test_plan_is_the_cheapest_found_at_its_true_cost(scene, budget):
+    """The chosen plan is a solved candidate or a sequence scored on a solved trajectory:
+    either way its cost is the true cost of its (x, sequence), and no solved candidate is
+    cheaper."""
+    problem, inputs, x0 = _case(scene, 1, 50.0)
+    plan = fast_search(problem, inputs, 1, 3, x0, max_solves=budget, keep_all=True)
+    want, _ = true_cost(problem, plan.x, inputs, 1, plan.sequence)
+    assert plan.cost == pytest.approx(want, rel=1e-12)
+    assert plan.n_candidates <= budget
+    assert plan.cost <= min(cost for _, cost in plan.candidates) * (1 + 1e-12)
