@@ -15,8 +15,10 @@ joint trajectory x in one vectorised call; a best-improvement local search over 
 changes and swaps finds a cheap sequence on that trajectory. The search starts from two
 basins (the local-search pick on the warm start, and "talk every step"), solves their NLPs,
 searches each solved trajectory again and solves its cheaper picks, then the incumbent's
-runners-up within ``explore_margin`` of it, up to ``max_solves`` NLPs. The measurements behind
-this design are in docs/performance.md.
+runners-up within ``explore_margin`` of it, up to ``max_solves`` NLPs. The plan is the lowest
+true cost found: a solved candidate, or a sequence scored on a solved trajectory (that
+trajectory with its messages). The measurements behind this design are in
+docs/performance.md.
 """
 
 from __future__ import annotations
@@ -485,7 +487,9 @@ def fast_search(
        and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
     3. Budget left goes to the best incumbent's runners-up on its own trajectory, those
        within ``explore_margin`` (2 %) of its cost there.
-    The lowest true cost of the solved candidates wins. Every NLP has the relay paths fixed
+    The lowest true cost found wins: a solved candidate, or a sequence scored on a solved
+    trajectory, flown on that trajectory (a pick the budget left unsolved still counts at
+    its parent's kinematics). Every NLP has the relay paths fixed
     at the guess positions, as in :func:`exhaustive_search`. The first seed is solved from
     ``x_guess``; every later candidate from the primal-dual solution of the candidate whose
     trajectory proposed it when that is near (:func:`warm_start_applies`), else from

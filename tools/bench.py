@@ -189,7 +189,7 @@ def bench_timing(snaps: dict, n_exhaustive: dict) -> dict:
     return out
 
 
-BUDGETS = (3, 4, 5)  # max_solves of the fast search compared in the quality section
+BUDGETS = (2, 3, 4)  # max_solves of the fast search compared in the quality section
 # the exact reference: every candidate solved from the plan, to IPOPT's tight tolerance
 REFERENCE_SOLVER = {"solver.warm_start": False, "solver.tol": 1e-8, "solver.acceptable_tol": 1e-6}
 
