@@ -274,6 +274,7 @@ def mc_main(argv: list[str] | None = None) -> int:
         Engine,
         StudyError,
         format_table,
+        interrupt_on_sigterm,
         load_study,
         plot_results,
         read_results,
@@ -281,6 +282,7 @@ def mc_main(argv: list[str] | None = None) -> int:
     )
 
     args = _mc_parser().parse_args(argv)
+    interrupt_on_sigterm()
 
     def bad(msg: str) -> int:
         print(f"nbo-mc: error: {msg}", file=sys.stderr)

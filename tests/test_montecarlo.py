@@ -196,6 +196,63 @@ def test_killed_study_resumes_every_run_exactly_once_without_recomputing(tmp_pat
     assert again.computed == 0 and again.skipped == 16 and lines(results) == after
 
 
+def _children(pid: int) -> set[int]:
+    """The live child processes of ``pid`` (Linux /proc)."""
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        text = (task / "children").read_text() if (task / "children").exists() else ""
+        out.update(int(c) for c in text.split())
+    return out
+
+
+def _alive(pid: int) -> bool:
+    status = Path(f"/proc/{pid}/status")
+    if not status.exists():
+        return False
+    state = next((x for x in status.read_text().splitlines() if x.startswith("State:")), "")
+    return "Z" not in state.split()[1:2]  # a zombie has exited
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
+def test_sigterm_stops_a_pooled_study_and_its_workers(tmp_path):
+    """SIGTERM to nbo-mc running on a process pool: the command reports the interruption
+    and exits 1, its pool's workers exit with it, and the finished runs are kept."""
+    study_file = write_study(tmp_path, runs=8, steps=4)
+    out = tmp_path / "term"
+    results = out / "results.jsonl"
+    cmd = [sys.executable, "-c", "import sys; from nbo_casadi.cli import mc_main; "
+           "sys.exit(mc_main(sys.argv[1:]))", str(study_file), "--workers", "2", "--quiet",
+           "--no-plot", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+    workers: set[int] = set()
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None:
+            workers |= _children(proc.pid)
+            if results.exists() and len(lines(results)) >= 2:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the study ended before it could be stopped"
+        workers |= _children(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 1
+    assert "interrupted" in err.decode()
+    assert workers  # the pool had started
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    assert not [w for w in workers if _alive(w)]
+    kept = lines(results)
+    assert 2 <= len(kept) < 16 and all(json.loads(x)["index"] >= 0 for x in kept)
+
+
 def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
     study_file = write_study(tmp_path)
     bad = tmp_path / "bad.yaml"

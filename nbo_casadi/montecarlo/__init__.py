@@ -12,7 +12,7 @@ The parts, one concept each:
 Every public name is re-exported here: ``from nbo_casadi.montecarlo import run_study``.
 """
 
-from .engine import Engine
+from .engine import Engine, interrupt_on_sigterm
 from .log import REQUIRED, ResultsLog, pending_tasks, read_results
 from .report import (
     METRICS,
@@ -44,6 +44,7 @@ from .worker import code_version, run_task, run_trajectory
 __all__ = [
     "Cell",
     "Engine",
+    "interrupt_on_sigterm",
     "METRICS",
     "REQUIRED",
     "ResultsLog",

@@ -14,6 +14,18 @@ from typing import Any
 from .study import StudyError, Task
 
 
+def interrupt_on_sigterm() -> None:
+    """Let SIGTERM interrupt the command as Ctrl-C does (KeyboardInterrupt): the study then
+    shuts its worker pool down and keeps its finished runs, where the default action killed
+    the main process alone and left the pool's workers behind. For the command-line tools
+    (main thread only); a library caller keeps its own handlers."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+
+
 @dataclass
 class Engine:
     """Where tasks run: ``workers`` processes locally, or a dask cluster.

@@ -66,7 +66,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..cli import EXIT_BAD_INPUT, EXIT_OK
+from ..cli import EXIT_BAD_INPUT, EXIT_ERROR, EXIT_OK
 from ..montecarlo import (
     Engine,
     Study,
@@ -74,6 +74,7 @@ from ..montecarlo import (
     StudyOutcome,
     code_versions,
     group_by_cell,
+    interrupt_on_sigterm,
     run_study,
     summarize_cells,
 )
@@ -239,17 +240,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (StudyError, ScenarioError) as exc:
         return _bad_input(str(exc))
     walls, trajs, outcomes = {}, {}, {}
-    with engine:
-        if "trajectories" in selected:
-            t0 = time.perf_counter()
-            trajs = run_trajectories(engine, common, out, args.quiet)
-            walls["trajectories"] = time.perf_counter() - t0
-        for scene, study in studies.items():
-            t0 = time.perf_counter()
-            outcomes[scene] = run_study(
-                study, engine, progress=not args.quiet, log=None if args.quiet else print
-            )
-            walls[study.name] = time.perf_counter() - t0
+    interrupt_on_sigterm()
+    try:
+        with engine:
+            if "trajectories" in selected:
+                t0 = time.perf_counter()
+                trajs = run_trajectories(engine, common, out, args.quiet)
+                walls["trajectories"] = time.perf_counter() - t0
+            for scene, study in studies.items():
+                t0 = time.perf_counter()
+                outcomes[scene] = run_study(
+                    study, engine, progress=not args.quiet, log=None if args.quiet else print
+                )
+                walls[study.name] = time.perf_counter() - t0
+    except KeyboardInterrupt:
+        print(
+            "nbo-reproduce: interrupted; finished runs are saved in "
+            f"{out}, re-run the same command to resume",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
     cell = cell_records(names, {scene: group_by_cell(o.records) for scene, o in outcomes.items()})
     figs = trajectory_figures(trajs, out, small) if trajs else {}
     results, more_figs = _results(
