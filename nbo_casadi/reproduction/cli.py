@@ -310,3 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.quiet:
         print(markdown.read_text())
     return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
