@@ -155,16 +155,19 @@ def test_same_per_run_results_with_1_worker_2_workers_and_dask(tmp_path):
     assert all(v[3]["decisions"] == 2 * 3 for v in reference.values())
 
 
+def _start_mc(study_file: Path, out: Path, workers: int, stderr) -> subprocess.Popen:
+    """nbo-mc on ``study_file`` in its own process group (quiet, no plots)."""
+    cmd = [sys.executable, "-c", "import sys; from nbo_casadi.cli import mc_main; "
+           "sys.exit(mc_main(sys.argv[1:]))", str(study_file), "--workers", str(workers),
+           "--quiet", "--no-plot", "--out", str(out)]  # fmt: skip
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
+
+
 def test_killed_study_resumes_every_run_exactly_once_without_recomputing(tmp_path):
     study_file = write_study(tmp_path, runs=8, steps=4)
     out = tmp_path / "resume"
     results = out / "results.jsonl"
-    cmd = [sys.executable, "-c", "import sys; from nbo_casadi.cli import mc_main; "
-           "sys.exit(mc_main(sys.argv[1:]))", str(study_file), "--workers", "1", "--quiet",
-           "--no-plot", "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
-    )
+    proc = _start_mc(study_file, out, workers=1, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 90
         while time.time() < deadline:
@@ -220,12 +223,7 @@ def test_sigterm_stops_a_pooled_study_and_its_workers(tmp_path):
     study_file = write_study(tmp_path, runs=8, steps=4)
     out = tmp_path / "term"
     results = out / "results.jsonl"
-    cmd = [sys.executable, "-c", "import sys; from nbo_casadi.cli import mc_main; "
-           "sys.exit(mc_main(sys.argv[1:]))", str(study_file), "--workers", "2", "--quiet",
-           "--no-plot", "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
-    )
+    proc = _start_mc(study_file, out, workers=2, stderr=subprocess.PIPE)
     workers: set[int] = set()
     try:
         deadline = time.time() + 120
