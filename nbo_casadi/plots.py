@@ -115,9 +115,15 @@ def plot_report(
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig = plt.figure(figsize=(9.0, 11.0))
     grid = fig.add_gridspec(
-        4, 1, height_ratios=[3.2, 1, 1, 1], left=0.09, right=0.98, bottom=0.045, top=0.965
+        4,
+        1,
+        height_ratios=[3.2, 1, 1, 1],
+        left=0.09,
+        right=0.98,
+        bottom=0.045,
+        top=0.965,
+        hspace=0.3,
     )
-    grid.update(hspace=0.3)
     ax = fig.add_subplot(grid[0])
     _draw_messages(ax, step_log, colors)
     plot_trajectories(step_log, path, title=title, ax=ax)

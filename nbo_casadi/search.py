@@ -158,7 +158,10 @@ def warm_start_applies(
     costs less at the parent's point (its messages inform the same trajectory) is refined
     from there; one that costs much more (e.g. "talk every step" at a high beta, whose
     optimum has the UAVs close in to make the messages cheap) has its optimum far away,
-    where IPOPT's warm start (small barrier parameter) crawls and a cold start is faster."""
+    where IPOPT's warm start (small barrier parameter) crawls and a cold start is faster.
+    False without a warm-start solver (``solver.warm_start`` off): nothing to evaluate."""
+    if problem.warm_solver is None:
+        return False
     j = np.asarray(_objective_map(problem, 2)(x_parent, np.column_stack([p_parent, p])))
     j_parent, j_candidate = j.ravel()
     return j_candidate - j_parent <= WARM_START_MAX_RISE * abs(j_parent)
