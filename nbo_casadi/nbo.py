@@ -272,10 +272,13 @@ class NBOProblem:
         return x
 
     def positions(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """(H+1, N, 2) UAV positions at plan nodes 0..H."""
+        """(H+1, N, 2) UAV positions at plan nodes 0..H: node 0 from s0 in p, nodes 1..H
+        from the shooting states in x (read off the layout; :attr:`node_positions` is the
+        same as a CasADi function of (x, p))."""
         s = self.structure
-        cols = np.asarray(self.node_positions(x, p))
-        return cols.T.reshape(s.horizon + 1, s.n_uavs, 2)
+        a, b = self.p_groups["s0"]
+        s0 = np.asarray(p[a:b], float).reshape(s.n_uavs, STATE_SIZE)
+        return np.concatenate([s0[None, :, :2], self.states(x)[:, :, :2].transpose(1, 0, 2)])
 
     # ----- parameters --------------------------------------------------------------------
     def pack_params(self, inputs: PlanInputs, comm: CommParams) -> np.ndarray:
@@ -675,6 +678,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "ipopt.max_iter": solver_opts["max_iter"],
         "ipopt.tol": solver_opts["tol"],
         "ipopt.acceptable_tol": solver_opts["acceptable_tol"],
+        "ipopt.acceptable_iter": solver_opts["acceptable_iter"],
         "ipopt.hessian_approximation": solver_opts["hessian"],
         "ipopt.sb": "yes",
         "print_time": False,

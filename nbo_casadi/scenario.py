@@ -222,6 +222,13 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         _within(0.0, 1.0, lo_open=True, hi_open=True),
         "IPOPT acceptable_tol, (0, 1), >= tol",
     ),
+    "solver.acceptable_iter": (
+        int,
+        2,
+        _within(0, 1_000_000),
+        "IPOPT acceptable_iter: stop after this many iterates within acceptable_tol in a row "
+        "(0: only at tol), [0, 1e6]",
+    ),
     "solver.print_level": (int, 0, _within(0, 12), "IPOPT print_level, [0, 12]"),
     "solver.hessian": (
         str,

@@ -386,16 +386,25 @@ class SequenceScorer:
         paths = plan_paths(positions, sc.comm_range, agent)
         # the parameter change each single decision makes, through the one encoding
         # (encode_comm + pack_params are linear in the comm parameters, so they add up);
-        # column offset[k] + o of ``delta`` is option o of step k
+        # column offset[k] + o of ``delta`` is option o of step k. Step k's decision sets
+        # only step k's entries of p (``step_of``: the plan step of each comm entry, -1
+        # elsewhere), so option o of every step is encoded at once and split by step.
         self.offset = np.cumsum([0] + [len(opts) for opts in self.options[:-1]])
         self.delta = np.zeros((len(self.base), sum(len(opts) for opts in self.options)))
-        for k, opts in enumerate(self.options):
-            for o, d in enumerate(opts):
-                if d is not None:
-                    alone = tuple(d if n == k else None for n in range(H))
-                    comm = encode_comm(st, agent, alone, positions, sc.comm_range, paths)
-                    delta = problem.pack_params(inputs, comm) - self.base
-                    self.delta[:, self.offset[k] + o] = delta
+        steps = np.arange(1.0, H + 1.0)
+        marker = CommParams(
+            np.broadcast_to(steps[:, None, None], (H, N, L + 1)),
+            np.broadcast_to(steps[:, None], (H, st.n_pairs)),
+            steps,
+        )
+        step_of = problem.pack_params(inputs, marker) - self.base - 1.0
+        for o in range(1, max(len(opts) for opts in self.options)):
+            at_o = tuple(opts[o] if o < len(opts) else None for opts in self.options)
+            comm = encode_comm(st, agent, at_o, positions, sc.comm_range, paths)
+            delta = problem.pack_params(inputs, comm) - self.base
+            for k, opts in enumerate(self.options):
+                if o < len(opts):
+                    self.delta[:, self.offset[k] + o] = np.where(step_of == k, delta, 0.0)
         self.n_evaluated = 0
         self.seen: dict[tuple[int, ...], float] = {}
 

@@ -56,5 +56,6 @@ solver:                    # IPOPT
   max_iter: 200
   tol: 1.0e-5
   acceptable_tol: 1.0e-4
+  acceptable_iter: 2        # stop after 2 iterates in a row within acceptable_tol
   print_level: 0
   hessian: exact           # exact (SX, best for few targets) | limited-memory (L-BFGS: M = 8)

@@ -54,7 +54,9 @@ def tiny_inspect(tiny):
     """(report, problem, records) of agent 1 at step 2, solved to a tight tolerance (the
     reference comparison below re-simulates the controls: the shooting states must meet the
     dynamics closely)."""
-    tight = replace(tiny, **{"solver.tol": 1e-8, "solver.acceptable_tol": 1e-6})
+    tight = replace(
+        tiny, **{"solver.tol": 1e-8, "solver.acceptable_tol": 1e-6, "solver.acceptable_iter": 15}
+    )
     return inspect(tight, agent=1, step=2, solve=True)
 
 

@@ -123,6 +123,20 @@ def test_objective_equals_numpy_reference(N, M, H, L, base, faults, two_uav, thr
     assert checked >= 12
 
 
+def test_node_positions_read_off_the_layout_match_the_nlp_expressions(three_uav):
+    """positions(x, p), read from s0 in p and the shooting states in x, is the NLP's own
+    position expression at every node (the CasADi function ``node_positions``)."""
+    problem = build_problem(three_uav, ProblemStructure(3, 2, 4, 1))
+    rng = np.random.default_rng(7)
+    s = problem.structure
+    for _ in range(3):
+        inputs = random_inputs(problem, rng)
+        x = rng.normal(size=problem.n_x) * 100
+        p = problem.pack_params(inputs, CommParams.none(s))
+        symbolic = np.asarray(problem.node_positions(x, p)).T.reshape(s.horizon + 1, s.n_uavs, 2)
+        np.testing.assert_array_equal(problem.positions(x, p), symbolic)
+
+
 def test_message_benefit_and_comm_cost_are_booked(two_uav):
     """A booked message lowers the trace term and adds beta alpha D; D is the UAV distance."""
     problem = build_problem(two_uav, ProblemStructure(2, 2, 3, 0))

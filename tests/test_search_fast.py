@@ -165,6 +165,31 @@ def test_scorer_costs_are_true_costs(scene):
             assert scorer.cost(trial) >= value - 1e-9 * abs(value)
 
 
+@pytest.mark.parametrize("step", [0, 3])
+def test_scorer_params_are_the_sequences_own_encoding(three_uav, step):
+    """The scorer's parameter columns (single decisions' changes, added up) are exactly
+    pack_params of encode_comm of each sequence at the trajectory's relay paths: three UAVs,
+    a range that leaves one unreachable at some nodes (no-path entries), and at step 0 fewer
+    options at the first plan steps (no observation a step old yet)."""
+    sc = replace(
+        three_uav, **{"planner.horizon": 3, "planner.history": 1, "network.comm_range": 300.0}
+    )
+    problem, inputs, _ = _case(sc, 0, 20.0, shift=(150.0, 100.0), step=step)
+    rng = np.random.default_rng(11)
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.5, 0.5, (3, 3, 2)))
+    scorer = SequenceScorer(problem, inputs, 0, step, x)
+    assert len({len(o) for o in scorer.options}) == (2 if step == 0 else 1)
+    positions = problem.positions(x, scorer.base)
+    everything = list(itertools.product(*[range(len(o)) for o in scorer.options]))
+    got = scorer.params(everything)
+    no_path = 0
+    for column, indices in zip(got.T, everything, strict=True):
+        comm = encode_comm(problem.structure, 0, scorer.sequence(indices), positions, 300.0)
+        np.testing.assert_array_equal(column, problem.pack_params(inputs, comm))
+        no_path += int(comm.no_path.any())
+    assert 0 < no_path < len(everything)
+
+
 def test_fast_in_a_run_is_deterministic(scene):
     from nbo_casadi.simulation import run
 

@@ -3,7 +3,9 @@ closed loop as it is.
 
 The reference path is every comm candidate solved from the warm-start plan. With
 ``solver.warm_start`` each candidate after the first starts from a solved neighbour's
-primal-dual point instead: the same local optimum, in fewer IPOPT iterations. (The other
+primal-dual point instead: the same local optimum, in fewer IPOPT iterations. With
+``solver.acceptable_iter`` IPOPT stops once that many iterates in a row are within
+acceptable_tol: the same optimum as running on to tol, in fewer iterations. (The other
 options have their own tests: nested against lifted and exact against limited-memory
 Hessians in test_nbo.py, compiled against uncompiled in test_compile.py.)
 """
@@ -97,6 +99,59 @@ def test_warm_starts_leave_the_closed_loop_unchanged():
     assert len(on) == len(off) == 4
     for step_on, step_off in zip(on, off, strict=True):
         for a, b in zip(step_on, step_off, strict=True):
+            assert a["sequence"] == b["sequence"] and a["message"] == b["message"]
+            np.testing.assert_allclose(a["control"], b["control"], atol=1e-5)
+            assert a["cost"] == pytest.approx(b["cost"], rel=1e-6)
+
+
+def test_stopping_at_acceptable_iterates_reaches_the_reference_optimum():
+    """With ``solver.acceptable_iter`` 2 (the shipped stop: two iterates in a row within
+    acceptable_tol) every warm-started candidate of a three-UAV decision reaches the
+    objective and controls of the solve that runs on to tol (IPOPT's default of 15 such
+    iterates), in no more iterations, and in fewer on some (the slow tails it cuts come from
+    warm starts with their small barrier parameter, at a high beta)."""
+    sc = load_scenario(
+        SCENARIOS / "three_uav.yaml",
+        {"planner.beta": 50.0, "planner.horizon": 3, "planner.history": 1, "steps": 4},
+    )
+    state = start(sc)
+    advance(state)
+    advance(state)
+    cases = {
+        n: _frame_cases(replace(sc, **{"solver.acceptable_iter": n}), views(state)) for n in (2, 15)
+    }
+    fewer = compared = 0
+    for (early, params, x_guess), (full, _, _) in zip(cases[2], cases[15], strict=True):
+        first = full.solve(params[0], x_guess)
+        assert first.success
+        for p in params[1:]:
+            a, b = early.solve(p, x_guess, first.start), full.solve(p, x_guess, first.start)
+            assert a.success and b.success
+            assert a.objective == pytest.approx(b.objective, rel=1e-6)
+            # controls within 1e-3 (0.06 deg of bank): the stop leaves the last 1e-4 of
+            # the KKT error, along directions in which the objective is flat to 1e-6
+            np.testing.assert_allclose(
+                early.controls(a.x)[:, :-1], full.controls(b.x)[:, :-1], atol=1e-3
+            )
+            assert a.iterations <= b.iterations
+            fewer += a.iterations < b.iterations
+            compared += 1
+    assert compared == 3 * 124  # every agent, every sequence but the first (5^3 at H = 3)
+    assert fewer > 0  # the option takes effect
+
+
+def test_stopping_at_acceptable_iterates_leaves_the_closed_loop_unchanged():
+    """The same short run with ``solver.acceptable_iter`` 2 and 15: the same messages and
+    controls at every step."""
+
+    def decisions(n: int):
+        result = run(_shipped(**{"solver.acceptable_iter": n, "planner.beta": 50.0}))
+        return [[d for d in step["decisions"]] for step in result.steps]
+
+    early, full = decisions(2), decisions(15)
+    assert len(early) == len(full) == 4
+    for step_a, step_b in zip(early, full, strict=True):
+        for a, b in zip(step_a, step_b, strict=True):
             assert a["sequence"] == b["sequence"] and a["message"] == b["message"]
             np.testing.assert_allclose(a["control"], b["control"], atol=1e-5)
             assert a["cost"] == pytest.approx(b["cost"], rel=1e-6)

@@ -191,7 +191,12 @@ def bench_timing(snaps: dict, n_exhaustive: dict) -> dict:
 
 BUDGETS = (2, 3, 4)  # max_solves of the fast search compared in the quality section
 # the exact reference: every candidate solved from the plan, to IPOPT's tight tolerance
-REFERENCE_SOLVER = {"solver.warm_start": False, "solver.tol": 1e-8, "solver.acceptable_tol": 1e-6}
+REFERENCE_SOLVER = {
+    "solver.warm_start": False,
+    "solver.tol": 1e-8,
+    "solver.acceptable_tol": 1e-6,
+    "solver.acceptable_iter": 15,  # IPOPT's default: the reference stops at tol
+}
 
 
 def _quality_item(item):
