@@ -7,6 +7,10 @@ another scenario's results or that another process is writing), 1 an unexpected 
 Output folders: one writer at a time (:class:`~nbo_casadi.results.OutputLock`, the second
 process exits 2 naming the first); ``nbo-solve`` does not overwrite the ``results.json`` of
 another scenario without ``--force``; every file is written atomically.
+
+Figures: on Linux with a second core ``nbo-solve`` forks a figure worker at its start, which
+imports matplotlib while the run goes and then draws the two figures (the same bytes as drawn
+in-process); it ends with its parent, however that ends.
 """
 
 from __future__ import annotations
@@ -142,17 +146,23 @@ def solve_main(argv: list[str] | None = None) -> int:
 
     from .results import FolderInUse, OutputLock
 
+    # forked before the folder's lock is taken (a child holding its descriptor would hold
+    # the lock); it imports matplotlib on a free core while the run goes
+    figure_worker = start_figure_worker()
     try:
         with OutputLock(out, "nbo-solve"):
-            return _solve_into(args, scenario, out)
+            return _solve_into(args, scenario, out, figure_worker)
     except FolderInUse as exc:
         print(f"nbo-solve: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        if figure_worker is not None:
+            figure_worker.shutdown(wait=True, cancel_futures=True)
 
 
-def _solve_into(args, scenario, out: Path) -> int:
+def _solve_into(args, scenario, out: Path, figure_worker) -> int:
     """The run of ``nbo-solve`` once the output folder is locked."""
-    from .results import StepLog, atomic_path, results_scenario_name, write_results
+    from .results import StepLog, results_scenario_name, write_results
     from .simulation import SimulationError, run
 
     results_path = out / "results.json"
@@ -187,19 +197,82 @@ def _solve_into(args, scenario, out: Path) -> int:
             )
             return EXIT_ERROR
         write_results(result, results_path)
-        fig_path = out / "trajectory.png"
-        with atomic_path(fig_path, suffix=".png") as tmp:
-            result.plot_trajectories(tmp)
-        report_path = out / "report.png"
-        with atomic_path(report_path, suffix=".png") as tmp:
-            result.plot_report(tmp)
-        written = [results_path, fig_path, report_path]
+        written = [results_path, *draw_figures(result, out, figure_worker)]
         if args.animate:
             written += _animate(result.steps, out / "trajectory.gif", result.title, args.quiet)
     if not args.quiet:
         print(summary_table(result.metrics, scenario))
         print("wrote " + ", ".join(str(p) for p in written))
     return EXIT_OK
+
+
+def _import_figures(parent: int) -> None:
+    """The figure worker's start: ignore Ctrl-C (the parent stops it), end with the parent
+    however it ends (Linux's parent-death signal), and import matplotlib."""
+    import ctypes
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:  # the parent ended before the signal was asked for
+        os._exit(0)
+    from . import plots  # noqa: F401
+
+
+def start_figure_worker():
+    """A one-process pool, forked now, that imports matplotlib while the run goes, so that
+    the figures do not wait for it (about 0.4 s of a short run). Only on Linux (where fork
+    is safe and a forked child runs nothing of the caller's script) with a second core;
+    None otherwise, and the figures are drawn in this process."""
+    import multiprocessing
+
+    if not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2:
+        return None
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        pool = ProcessPoolExecutor(
+            1,
+            mp_context=multiprocessing.get_context("fork"),
+            initializer=_import_figures,
+            initargs=(os.getpid(),),
+        )
+        pool.submit(int)  # start the worker (and its imports) now
+    except (OSError, RuntimeError, ValueError):
+        return None
+    return pool
+
+
+def _draw(name: str, result, path: Path) -> None:
+    """Figure ``name`` ("trajectory" or "report") of ``result`` into ``path``."""
+    if name == "trajectory":
+        result.plot_trajectories(path)
+    else:
+        result.plot_report(path)
+
+
+def draw_figures(result, out: Path, worker=None) -> list[Path]:
+    """trajectory.png and report.png of ``result`` in ``out`` (each written atomically), in
+    ``worker`` (:func:`start_figure_worker`) when there is one, else here; a worker that
+    died leaves the drawing to this process."""
+    from concurrent.futures.process import BrokenProcessPool
+    from contextlib import ExitStack
+
+    from .results import atomic_path
+
+    paths = {name: out / f"{name}.png" for name in ("trajectory", "report")}
+    with ExitStack() as stack:
+        temps = {n: stack.enter_context(atomic_path(p, suffix=".png")) for n, p in paths.items()}
+        try:
+            if worker is None:
+                raise BrokenProcessPool("no figure worker")
+            for future in [worker.submit(_draw, n, result, tmp) for n, tmp in temps.items()]:
+                future.result()
+        except BrokenProcessPool:
+            for name, tmp in temps.items():
+                _draw(name, result, tmp)
+    return list(paths.values())
 
 
 def _animate(steps, path: Path, title: str, quiet: bool) -> list[Path]:

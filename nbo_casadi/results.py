@@ -108,7 +108,9 @@ class StepLog:
 
     ``append`` writes one record per line (as :func:`to_jsonable` makes it); iterating reads
     them back one at a time, as often as asked (JSON keeps every float exactly), so metrics
-    and plots work on it as on a list. ``len`` is the number of records."""
+    and plots work on it as on a list. ``len`` is the number of records. A pickled log
+    arrives in another process as a read-only view of the records written so far (the
+    figures drawn in a second process read it there)."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -117,14 +119,24 @@ class StepLog:
         self._count = 0
 
     def append(self, record: dict) -> None:
+        if self._file is None:
+            raise ValueError(f"{self.path}: a read-only copy of a step log cannot be appended to")
         self._file.write(json.dumps(to_jsonable(record), allow_nan=False) + "\n")
         self._count += 1
 
     def __len__(self) -> int:
         return self._count
 
+    def __getstate__(self) -> dict:
+        if self._file is not None and not self._file.closed:
+            self._file.flush()
+        return {"path": self.path, "count": self._count}
+
+    def __setstate__(self, state: dict) -> None:
+        self.path, self._count, self._file = state["path"], state["count"], None
+
     def __iter__(self) -> Iterator[dict]:
-        if not self._file.closed:
+        if self._file is not None and not self._file.closed:
             self._file.flush()
         with open(self.path, encoding="utf-8") as fh:
             for n, line in enumerate(fh):
@@ -145,7 +157,8 @@ class StepLog:
         raise IndexError("step log index out of range")  # pragma: no cover
 
     def close(self, remove: bool = False) -> None:
-        self._file.close()
+        if self._file is not None:
+            self._file.close()
         if remove:
             self.path.unlink(missing_ok=True)
 

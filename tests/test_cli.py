@@ -1,6 +1,7 @@
 """End-to-end nbo-solve runs and the malformed-scenario cases (exit 2, clear message)."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -193,3 +194,67 @@ def test_report_and_animation_of_a_5_step_run(tmp_path):
     d = data["steps"][0]["decisions"][0]
     assert len(d["planned_path"]) == 2  # H = 2 planned positions of the agent's own UAV
     assert np.shape(data["steps"][0]["tracks"][0]["position_covs"]) == (2, 2, 2)
+
+
+def test_figures_drawn_by_the_worker_are_the_ones_drawn_here(tmp_path):
+    """nbo-solve's figures from the forked worker (which reads the streamed step log through
+    a pickled read-only copy) are byte-identical to those drawn in this process, and a
+    worker that died leaves the drawing to this process."""
+    import pickle
+
+    from nbo_casadi.cli import draw_figures, start_figure_worker
+    from nbo_casadi.results import StepLog
+    from nbo_casadi.scenario import load_scenario
+    from nbo_casadi.simulation import run
+
+    scenario = load_scenario(tiny_file(tmp_path), {"steps": 3})
+    with StepLog(tmp_path / ".steps.jsonl") as log:
+        result = run(scenario, log=log)
+        copy = pickle.loads(pickle.dumps(log))
+        assert list(copy) == list(log) and len(copy) == 3
+        with pytest.raises(ValueError, match="read-only"):
+            copy.append({})
+        worker = start_figure_worker()
+        if worker is None:
+            pytest.skip("no second core or no fork here: the figures are drawn in-process")
+        try:
+            here = draw_figures(result, tmp_path / "here")
+            there = draw_figures(result, tmp_path / "there", worker)
+            worker.submit(os._exit, 1)  # the worker dies
+            again = draw_figures(result, tmp_path / "again", worker)
+        finally:
+            worker.shutdown(wait=False, cancel_futures=True)
+    for a, b, c in zip(here, there, again, strict=True):
+        assert a.name == b.name == c.name and a.read_bytes() == b.read_bytes() == c.read_bytes()
+    assert [p.name for p in here] == ["trajectory.png", "report.png"]
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_the_figure_worker_ends_with_nbo_solve_however_it_ends(tmp_path, how):
+    """nbo-solve killed mid-run (terminated or killed outright) leaves no figure worker
+    behind: the worker ends with its parent."""
+    import signal
+    import time
+
+    psutil = pytest.importorskip("psutil")
+    from nbo_casadi.cli import start_figure_worker
+
+    probe = start_figure_worker()
+    if probe is None:
+        pytest.skip("no second core or no fork here: no figure worker")
+    probe.shutdown()
+    scene = tiny_file(tmp_path, steps=400)
+    cmd = [sys.executable, "-m", "nbo_casadi.cli", str(scene), "--out", str(tmp_path / "o")]
+    proc = subprocess.Popen([*cmd, "--quiet"], stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not psutil.Process(proc.pid).children() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        children = psutil.Process(proc.pid).children()
+        assert children, "the figure worker did not start"
+        proc.send_signal(getattr(signal, how))
+        proc.wait(timeout=60)
+        gone, alive = psutil.wait_procs(children, timeout=10)
+        assert not alive, alive
+    finally:
+        proc.kill()
