@@ -1,24 +1,30 @@
 """The comm budget (docs/model.md, 15): each agent adapts its own beta online so that its
-running mean comm cost meets a budget C per step.
+mean comm cost over the run meets a budget C per step.
 
-Agent i's constraint is (1/T) sum_k c_k <= C, with c_k the cost alpha D it paid at step k
-(0 when it sent nothing). Its beta comes from the constraint's Lagrange multiplier lambda,
-updated after every step by a dual-ascent step in log space:
+Agent i's constraint is (1/T) sum_k c_k <= C over the run's T steps, with c_k the cost
+alpha D it paid at step k (0 when it sent nothing). Its beta comes from the constraint's
+Lagrange multiplier lambda, updated after every step by a dual-ascent step in log space
+against the step's allowance a_k, the budget left over the steps left:
 
-    log lambda_{k+1} = log lambda_k + eta (c_k - C) / C
+    a_k = (C T - sum_{j<k} c_j) / (T - k)            (a_k = C past the run's T steps)
+    log lambda_{k+1} = log lambda_k + eta (c_k - a_k) / C
     beta_k = clip(lambda_k, beta_min, beta_max)
 
-so a step that spends more than C raises it, a silent step lowers it by the factor
-exp(-eta). The planner only ever sees the bounded beta; lambda keeps the whole account
-(bounded only far outside, at beta_min / WINDUP and beta_max * WINDUP, for a budget that
-cannot be met). Summed over a run of T steps,
+so a step that spends more than its allowance raises beta, a silent step lowers it, and
+what one step overspends lowers every later allowance (the early steps, planned from
+``planner.beta`` before lambda has found its level, are paid back over the rest of the run
+instead of staying in its mean). The planner only ever sees the bounded beta; lambda keeps
+the whole account (bounded only far outside, at beta_min / WINDUP and beta_max * WINDUP,
+for a budget that cannot be met). Two identities hold exactly (the first while lambda stays
+inside that band):
 
-    (1/T) sum_k c_k - C = C (log lambda_T - log lambda_0) / (eta T)
+    sum_k (c_k - a_k) = C (log lambda_T - log lambda_0) / eta
+    sum_k c_k - C T   = c_{T-1} - a_{T-1}
 
-exactly while lambda stays inside that outer band: the mean's miss is how far lambda
-travelled, over eta T. It shrinks as 1/T, and no faster than one message's cost over T (a
-message is spent whole). ``planner.beta`` is the start. Everything here is the agent's own:
-its cost, its multiplier; no agent reads another's.
+the second because a_{T-1} is all that is left: the run's total misses C T by what the last
+step missed its allowance (a message is spent whole). ``planner.beta`` is the start.
+Everything here is the agent's own: its cost, its multiplier, its allowance; no agent reads
+another's.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ class CommBudget:
     beta_min: float
     beta_max: float
     log_multiplier: float  # log lambda
+    run_steps: int  # T: the steps of the run the budget is kept over
     spent: float = 0.0  # sum of the agent's comm costs so far
     steps: int = 0
 
@@ -52,7 +59,12 @@ class CommBudget:
             return None
         start = s.beta if s.beta > 0 else s.budget_beta_min
         return CommBudget(
-            s.comm_budget, s.budget_gain, s.budget_beta_min, s.budget_beta_max, math.log(start)
+            s.comm_budget,
+            s.budget_gain,
+            s.budget_beta_min,
+            s.budget_beta_max,
+            math.log(start),
+            s.steps,
         )
 
     @property
@@ -65,11 +77,21 @@ class CommBudget:
         """The running mean comm cost per step (0 before the first step)."""
         return self.spent / self.steps if self.steps else 0.0
 
+    @property
+    def allowance(self) -> float:
+        """a_k, what the coming step may spend for the run to end at C: the budget left over
+        the steps left (negative once overspent), C past the run's T steps."""
+        left = self.run_steps - self.steps
+        if left <= 0:
+            return self.budget
+        return (self.budget * self.run_steps - self.spent) / left
+
     def update(self, cost: float) -> None:
         """After a step in which the agent paid ``cost``: the dual step of the module
-        docstring (in place)."""
+        docstring against the step's allowance (in place)."""
+        allowance = self.allowance
         self.spent += cost
         self.steps += 1
         lo, hi = math.log(self.beta_min / WINDUP), math.log(self.beta_max * WINDUP)
-        step = self.gain * (cost - self.budget) / self.budget
+        step = self.gain * (cost - allowance) / self.budget
         self.log_multiplier = min(max(self.log_multiplier + step, lo), hi)

@@ -124,14 +124,15 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
         float,
         0.0,
         _within(0.0, 1e9),
-        "C: each agent's mean comm cost per step, met by adapting its beta (0 = off: fixed "
-        "beta), [0, 1e9]",
+        "C: each agent's mean comm cost per step over the run, met by adapting its beta "
+        "(0 = off: fixed beta), [0, 1e9]",
     ),
     "planner.budget_gain": (
         float,
         0.5,
         _within(0.0, 10.0, lo_open=True),
-        "eta: the budget's dual step in log beta per relative overspend, (0, 10]",
+        "eta: the budget's dual step in log beta per overspend of the step's allowance "
+        "(relative to C), (0, 10]",
     ),
     "planner.budget_beta_min": (
         float,

@@ -360,12 +360,13 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         if entry is not None:
             messages.append(entry)
         if a.budget is not None:  # the agent's own cost this step moves its own beta
-            planned_with = a.budget.beta
+            planned_with, allowance = a.budget.beta, a.budget.allowance
             a.budget.update(0.0 if entry is None else entry["path_cost"])
             budgets.append(
                 {
                     "agent": a.index,
                     "beta": planned_with,
+                    "allowance": allowance,
                     "mean_comm_cost": a.budget.mean_cost,
                     "next_beta": a.budget.beta,
                 }

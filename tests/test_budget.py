@@ -1,6 +1,6 @@
-"""The comm budget: the dual step's account identity, beta's bounds, each agent's beta moved
-by its own cost alone, a short run pulled to its budget, and the budget off changing
-nothing."""
+"""The comm budget: the dual step's account identities and allowances, beta's bounds, each
+agent's beta moved by its own cost alone, a short run pulled to its budget, and the budget
+off changing nothing."""
 
 from __future__ import annotations
 
@@ -16,10 +16,11 @@ from nbo_casadi.simulation import run
 from .conftest import SCENARIOS
 
 
-def controller(C=0.5, gain=0.5, beta=1.0, lo=0.01, hi=1e4):
+def controller(C=0.5, gain=0.5, beta=1.0, lo=0.01, hi=1e4, steps=60):
     sc = load_scenario(
         SCENARIOS / "two_uav.yaml",
         {
+            "steps": steps,
             "planner.comm_budget": C,
             "planner.budget_gain": gain,
             "planner.beta": beta,
@@ -30,18 +31,36 @@ def controller(C=0.5, gain=0.5, beta=1.0, lo=0.01, hi=1e4):
     return CommBudget.start(sc)
 
 
-def test_the_mean_miss_is_how_far_the_multiplier_travelled():
-    """(1/T) sum c - C = C (log lambda_T - log lambda_0) / (eta T), for any costs (inside the
-    outer band), to rounding."""
+def test_the_account_identities_hold_for_any_costs():
+    """sum (c_k - a_k) = C (log lambda_T - log lambda_0) / eta (inside the outer band), and
+    the run's total misses C T by what the last step missed its allowance; each allowance is
+    the budget left over the steps left, and C past the run's end. To rounding."""
     rng = np.random.default_rng(3)
-    b = controller(C=0.8, gain=0.7, beta=20.0)
+    b = controller(C=0.8, gain=0.7, beta=20.0, steps=60)
     start = b.log_multiplier
     costs = rng.choice([0.0, 0.0, 0.0, 1.3, 2.9], size=60)
-    for c in costs:
+    allowances = []
+    for k, c in enumerate(costs):
+        allowances.append(b.allowance)
+        assert allowances[-1] == pytest.approx((0.8 * 60 - costs[:k].sum()) / (60 - k), rel=1e-12)
         b.update(float(c))
     assert b.steps == 60 and b.mean_cost == pytest.approx(costs.mean(), rel=1e-12)
-    miss = b.budget * (b.log_multiplier - start) / (b.gain * b.steps)
-    assert costs.mean() - 0.8 == pytest.approx(miss, abs=1e-12)
+    travelled = b.budget * (b.log_multiplier - start) / b.gain
+    assert np.sum(costs - allowances) == pytest.approx(travelled, abs=1e-10)
+    assert costs.sum() - 0.8 * 60 == pytest.approx(costs[-1] - allowances[-1], abs=1e-10)
+    assert b.allowance == 0.8  # past the run's end: C itself
+
+
+def test_an_overspend_lowers_every_later_allowance():
+    b = controller(C=0.5, steps=10)
+    assert b.allowance == 0.5
+    b.update(2.5)  # 2 over: the 9 steps left share 5 - 2.5
+    assert b.allowance == pytest.approx(2.5 / 9)
+    for _ in range(4):
+        b.update(0.0)  # silent steps give it back
+    assert b.allowance == pytest.approx(2.5 / 5)
+    b.update(3.0)  # more than is left: the allowance goes negative, beta keeps rising
+    assert b.allowance == pytest.approx(-0.5 / 4)
 
 
 def test_beta_stays_in_its_bounds_and_the_account_in_its_band():
@@ -53,11 +72,12 @@ def test_beta_stays_in_its_bounds_and_the_account_in_its_band():
     for _ in range(40):  # an agent paying 10 C a step: beta rises to beta_max and stays
         b.update(5.0)
     assert b.beta == 100.0 and b.log_multiplier == pytest.approx(math.log(100.0 * WINDUP))
-    b = controller(C=0.5, gain=1.0, beta=1.0)
-    b.update(0.0)  # one silent step: exp(-eta)
+    b = controller(C=0.5, gain=1.0, beta=1.0, steps=1000)
+    b.update(0.0)  # one silent step at an allowance of C: exp(-eta)
     assert b.beta == pytest.approx(math.exp(-1.0))
-    b.update(1.5)  # one step at 3 C: exp(+2 eta)
-    assert b.beta == pytest.approx(math.exp(1.0))
+    allowance = b.allowance  # C + C / 999
+    b.update(1.5)  # one step at 3 C: exp(eta (3 C - allowance) / C)
+    assert b.beta == pytest.approx(math.exp(-1.0 + (1.5 - allowance) / 0.5))
 
 
 def test_off_by_default_and_bad_bounds_are_refused():
@@ -93,10 +113,11 @@ def test_each_agent_moves_its_own_beta_by_its_own_cost(budget_run):
     it logged: no other agent's spending enters."""
     C, result = budget_run
     for agent in range(2):
-        b = controller(C=C)
+        b = controller(C=C, steps=SHORT["steps"])
         for s, cost in zip(result.steps, _own_costs(result, agent), strict=True):
             entry = s["comm_budget"][agent]
             assert entry["agent"] == agent and entry["beta"] == b.beta
+            assert entry["allowance"] == b.allowance
             b.update(cost)
             assert entry["next_beta"] == b.beta
             assert entry["mean_comm_cost"] == pytest.approx(b.mean_cost, rel=1e-12)
@@ -104,15 +125,15 @@ def test_each_agent_moves_its_own_beta_by_its_own_cost(budget_run):
 
 def test_a_budget_pulls_the_mean_comm_down_to_it(free_run, budget_run):
     """At beta = 1 each agent spends 3 C (a message every step, about 3 C each); with the
-    budget its mean over 16 steps comes to within 60 % of C (it was 41 % over when this test
-    was written: the first steps, beta still near its start, overspend, and 16 steps
-    resolve the mean only to a fifth of C), and the beta it plans with rises."""
+    budget its mean over the 16 steps comes to within 15 % of C (1.00 C and 0.92 C when this
+    test was written; the early steps, beta still near its start, overspend and the later
+    allowances pay it back), and the beta it plans with rises."""
     C, result = budget_run
     for agent in range(2):
         mean = np.mean(_own_costs(result, agent))
-        assert abs(mean - C) <= 0.6 * C, (agent, mean, C)
+        assert abs(mean - C) <= 0.15 * C, (agent, mean, C)
         assert max(e[agent]["beta"] for e in (s["comm_budget"] for s in result.steps)) > 1.0
-    assert result.metrics["avg_comm_cost"] < 0.6 * free_run.metrics["avg_comm_cost"]
+    assert result.metrics["avg_comm_cost"] < 0.45 * free_run.metrics["avg_comm_cost"]
 
 
 def test_budget_off_logs_nothing_new(free_run):
