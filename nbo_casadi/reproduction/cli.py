@@ -100,7 +100,7 @@ from .verdicts import (
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     """The flags (``argv``; None: ``sys.argv[1:]``)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="nbo-reproduce", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/paper", help="output folder (default: out/paper)")
     ap.add_argument("--runs-scale", type=float, default=1.0, help="fraction of the paper's runs")
     ap.add_argument(
