@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -371,6 +372,30 @@ class Scenario:
         return copy.deepcopy(dict(self.raw))
 
 
+class YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2's numbers: ``1e6`` and ``1.0e6`` are floats (YAML
+    1.1, which PyYAML follows, reads an exponent without a dot and a sign as a string)."""
+
+
+YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def yaml_load(text: str) -> Any:
+    """A YAML document as our files and ``--set`` values are read (:class:`YamlLoader`)."""
+    return yaml.load(text, Loader=YamlLoader)  # noqa: S506 (a SafeLoader)
+
+
 def _fail(source: str, key: str, msg: str):
     raise ScenarioError(f"{source}: '{key}' {msg}")
 
@@ -627,7 +652,7 @@ def parse_set(items: list[str], prog: str = "--set") -> dict[str, Any]:
         if not eq or not key.strip():
             raise ScenarioError(f"{prog} expects KEY=VALUE, got {item!r}")
         try:
-            out[key.strip()] = yaml.safe_load(text)
+            out[key.strip()] = yaml_load(text)
         except yaml.YAMLError as exc:
             raise ScenarioError(f"{prog} {item!r}: the value is not valid YAML") from exc
     return out
@@ -642,7 +667,7 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read the file ({exc.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""

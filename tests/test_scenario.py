@@ -88,3 +88,26 @@ def test_far_start_scene_is_two_uav_with_the_uavs_further_south():
     for key in ("name", "description"):
         base.pop(key), far.pop(key)
     assert far == base
+
+
+def test_numbers_with_an_exponent_are_numbers_in_files_and_set(tmp_path):
+    """1e6 and 1.0e6 are floats (YAML 1.2; PyYAML's YAML 1.1 reads them as strings), in a
+    scenario file and in a --set value; ints, hex and words stay what they were."""
+    from nbo_casadi.scenario import load_scenario, parse_set, yaml_load
+
+    text = (SCENARIOS / "two_uav.yaml").read_text()
+    text = text.replace("comm_range: 1500.0", "comm_range: 1.5e3")
+    assert "1.5e3" in text
+    path = tmp_path / "exp.yaml"
+    path.write_text(text)
+    over = parse_set(["planner.budget_beta_max=1e6", "planner.comm_budget=2.5E-1"])
+    sc = load_scenario(path, over)
+    assert sc.comm_range == 1500.0
+    assert sc.budget_beta_max == 1e6 and sc.comm_budget == 0.25
+    assert [yaml_load(t) for t in ("12", "1_000", "0x10", "1e", "abc")] == [
+        12,
+        1000,
+        16,
+        "1e",
+        "abc",
+    ]

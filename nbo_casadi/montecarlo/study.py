@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 from ..results import to_jsonable
-from ..scenario import SECTIONS, Scenario, ScenarioError, load_scenario
+from ..scenario import SECTIONS, Scenario, ScenarioError, load_scenario, yaml_load
 
 
 class StudyError(ValueError):
@@ -215,7 +215,7 @@ def load_study(
     """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml_load(path.read_text())
     except OSError as exc:
         raise StudyError(f"{path}: cannot read the file ({exc.strerror})") from None
     except yaml.YAMLError as exc:
