@@ -264,12 +264,15 @@ def draw_figures(result, out: Path, worker=None) -> list[Path]:
     paths = {name: out / f"{name}.png" for name in ("trajectory", "report")}
     with ExitStack() as stack:
         temps = {n: stack.enter_context(atomic_path(p, suffix=".png")) for n, p in paths.items()}
-        try:
-            if worker is None:
-                raise BrokenProcessPool("no figure worker")
-            for future in [worker.submit(_draw, n, result, tmp) for n, tmp in temps.items()]:
-                future.result()
-        except BrokenProcessPool:
+        drawn = False
+        if worker is not None:
+            try:
+                for future in [worker.submit(_draw, n, result, tmp) for n, tmp in temps.items()]:
+                    future.result()
+                drawn = True
+            except BrokenProcessPool:
+                pass  # the worker died: draw here
+        if not drawn:
             for name, tmp in temps.items():
                 _draw(name, result, tmp)
     return list(paths.values())
