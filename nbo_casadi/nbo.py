@@ -567,9 +567,11 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
                 return lift(covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked), name)
 
-            Pm = ca.reshape(P["P0"][:, m], 4, 4)
+            # every covariance is rebuilt from its upper triangle: the lower entries would
+            # repeat the upper ones' arithmetic in the graph and in its derivatives
+            Pm = _symmetric(ca.reshape(P["P0"][:, m], 4, 4))
             for k in range(H):
-                Pm = ca.mtimes([F, Pm, F.T]) + Q
+                Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
                 for j in [0] if st.own_sensor_only else range(N):
                     Pm = covariance_update(Pm, R(target_xy(k + 1), pos(j, k + 1)), P["sense"][j])
                     Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
@@ -591,9 +593,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     nested_at: list[ca.SX] = []  # each lift point's value as a function of (x, p)
 
-    def at(value, name):
+    def at(value, name):  # the nested formulation: the value itself, symmetric
         nested_at.append(_vech(value))
-        return value
+        return _unvech(nested_at[-1], value.shape)
 
     traces, ectg = belief(at)  # nested: the cost as a function of (x, p)
     lifted_vars: list[ca.SX] = []  # z, one block per lift point
@@ -684,7 +686,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "print_time": False,
         "error_on_fail": False,
     }
-    nlp = {"x": ca.vertcat(x, z, sep.slack), "p": p, "f": f_nlp, "g": g}
+    # common subexpressions merged (e.g. R's off-diagonal entry, built twice): fewer
+    # instructions in f, g and the derivatives IPOPT's oracle builds from them
+    nlp = {"x": ca.vertcat(x, z, sep.slack), "p": p, "f": ca.cse(f_nlp), "g": ca.cse(g)}
     if compile_enabled():  # the default: C code, compiled on first solve, cached on disk
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:
@@ -753,6 +757,11 @@ def _vech(value: ca.SX) -> ca.SX:
     if value.shape == (4, 4):
         return ca.vertcat(*[value[i, j] for i, j in _VECH])
     return ca.vec(value)
+
+
+def _symmetric(value: ca.SX) -> ca.SX:
+    """A symmetric 4x4 matrix built from the upper triangle of ``value`` alone."""
+    return _unvech(_vech(value), value.shape)
 
 
 def _unvech(v: ca.SX, shape: tuple[int, int]) -> ca.SX:

@@ -46,8 +46,7 @@ def covariance_update(P, R, weight=1.0):
     Works on numpy arrays and CasADi symbols (used by the tracker and by the NBO problem).
     """
     PHt = P[:, 0:2]
-    gain_term = PHt @ innovation_inverse(P[0:2, 0:2] + R) @ PHt.T
-    return P - weight * gain_term
+    return P - PHt @ (weight * innovation_inverse(P[0:2, 0:2] + R)) @ PHt.T
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray):
