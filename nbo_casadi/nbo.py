@@ -28,10 +28,10 @@ the graph with ``planner.ectg: none``, the truncated objective).
 
 Formulation (``solver.formulation``). ``nested``: P+ is one expression of (x, p) through the
 whole recursion, so the exact Hessian is dense in every planned position and its size grows
-fast with N and M (two_uav 0.24 M SX instructions, N = M = 8 3.2 M). ``lifted``: the result
+fast with N and M (two_uav 0.18 M SX instructions, N = M = 8 2.5 M). ``lifted``: the result
 of every covariance update (its 10 independent entries) and each step's message-sender
 position become variables z with the equalities z = update(previous z, ...), so the
-Hessian is a sum of small blocks (N = M = 8: 0.17 M). Plans keep the (controls, states)
+Hessian is a sum of small blocks (N = M = 8: 0.18 M). Plans keep the (controls, states)
 vector x; the solver starts z where x puts it (:meth:`NBOProblem.nlp_x0`). ``auto`` lifts
 from N M >= LIFTED_FROM_SENSOR_PAIRS, where the nested Hessian is too large to compile.
 
