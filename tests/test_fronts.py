@@ -7,7 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from nbo_casadi.reproduction.fronts import FrontPoint, bracket, error_at, matched, sorted_front
+from nbo_casadi.reproduction.fronts import (
+    FrontPoint,
+    bracket,
+    error_at,
+    matched,
+    reach,
+    same_beta,
+    separated,
+    sorted_front,
+)
+from nbo_casadi.reproduction.objective_study import comm_levels
 
 
 def point(beta, errors, comms):
@@ -67,3 +77,36 @@ def test_from_records_keeps_finished_runs():
     p = FrontPoint.from_records(50.0, recs)
     assert p.error == {0: 10.0, 2: 14.0} and p.mean_comm == 2.0
     assert p.mean_error == pytest.approx(np.mean([10.0, 14.0]))
+
+
+def test_levels_span_the_union_of_the_reaches_and_separated_reads_the_sem():
+    """Front D reaches only comm 1-2 (A 1-4): the levels run over 1-4 (D is out of reach
+    above 2, not the levels cut to D's range). At comm 2 D is 1 below A on one run and 3 on
+    the other (difference -2 +- 1): below A beyond 1.5 SEM, not beyond 3; at comm 1 it is
+    +1 and -1 (0 +- 1): at no level."""
+    D = [point(100, [91.0, 91.0], [1.0, 1.0]), point(50, [79.0, 75.0], [2.0, 2.0])]
+    assert reach(A) == (1.0, 4.0) and reach(D) == (1.0, 2.0)
+    levels = comm_levels({"A": A, "D": D}, n=4)
+    assert levels == pytest.approx([1.0, 2.0, 3.0, 4.0])
+    rows = matched({"A": A, "D": D}, levels, reference="A")
+    d = rows["D"]
+    assert [math.isfinite(m.error) for m in d] == [True, True, False, False]
+    assert d[1].difference == pytest.approx(-2.0) and d[1].difference_sem == pytest.approx(1.0)
+    assert separated(d, z=1.5) == ([2.0], [])  # level 1: +1 and -1, 0 +- 1
+    assert separated(d, z=3.0) == ([], [])
+    assert separated(rows["A"], z=1.0) == ([], [])  # the reference: no difference (NaN)
+
+
+def test_same_beta_pairs_error_and_comm_by_beta_and_run():
+    """B is A + 5 in error at every beta, at the same comm; a front missing a beta has
+    no row there."""
+    rows = same_beta(B, A)
+    assert [r.beta for r in rows] == [100, 1, 50]
+    assert all(r.error == pytest.approx(5.0) and r.error_sem == pytest.approx(0.0) for r in rows)
+    assert all(r.comm == pytest.approx(0.0) and r.runs == 2 for r in rows)
+    E = [point(1, [50.0, 60.0], [3.0, 5.0])]  # beta 1 only: -10 and +2 against A's 60, 58
+    (row,) = same_beta(E, A)
+    assert (
+        row.beta == 1 and row.error == pytest.approx(-4.0) and row.error_sem == pytest.approx(6.0)
+    )
+    assert row.comm == pytest.approx(0.0) and row.comm_sem == pytest.approx(1.0)

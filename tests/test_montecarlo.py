@@ -433,13 +433,21 @@ def test_objective_study_writes_fronts_matched_levels_and_figures(tmp_path, monk
         assert set(panel["matched"]) == set(fronts)
         for m in panel["matched"][os_.SHIPPED]:
             assert m["difference"] is None  # the reference has no difference to itself (NaN)
+        lo, hi = (
+            min(r[0] for r in panel["reach"].values()),
+            max(r[1] for r in panel["reach"].values()),
+        )
+        assert panel["levels"][0] == pytest.approx(lo) and panel["levels"][-1] == pytest.approx(hi)
+        assert set(panel["separated"]) == set(panel["same_beta"]) == {"Eq. 6 (no cost-to-go)"}
+        assert [d["beta"] for d in panel["same_beta"]["Eq. 6 (no cost-to-go)"]] == [1, 50]
         assert (out / f"fronts_two_uav_{panel['steps']}.png").stat().st_size > 0
     records = [json.loads(line) for line in (out / "two_uav" / "results.jsonl").open()]
     assert {(r["overrides"].get("steps"), r["metrics"]["steps"]) for r in records} == {
         (None, 3),
         (9, 9),
     }
-    assert "## Objectives on the error-comm front" in (out / "summary.md").read_text()
+    text = (out / "summary.md").read_text()
+    assert "## Objectives on the error-comm front" in text and "At the same beta" in text
 
 
 def test_budget_study_compares_budgets_with_the_fixed_beta_front(tmp_path, monkeypatch):

@@ -30,8 +30,8 @@ comma list of their names; default: all of them):
   three_uav, and nbo's trade-off curve at d = 2 beside d = 0 (20 runs per cell);
 - ``objectives``: which objective to ship: the error-comm front over beta of Eq. 6, the team
   cost-to-go at w = 0.03, 0.1, 0.3 and the own one at 0.1, on two_uav and three_uav at their
-  run length and at 3x, and from the far start, with the error at matched comm levels
-  (20 paired runs per point);
+  run length and at 3x, and from the far start, with the error at matched comm levels, each
+  front's comm reach and the paired difference at the same beta (20 paired runs per point);
 - ``budget``: agents that adapt their own beta to a comm budget C per agent and step
   (``planner.comm_budget``), at several C on both scenes at 1x and 3x the run length:
   whether they meet C, and their error against the fixed-beta front (20 runs per budget);

@@ -10,7 +10,10 @@ interpolation with t = (c - c_j) / (c_{j+1} - c_j):
 
 applied to each run index the two points share, so that an objective's error at c is a
 per-run value too, and two objectives' errors at c are compared run by run (paired: the
-same seeds), with the standard error of the mean paired difference.
+same seeds), with the standard error of the mean paired difference. Two objectives are
+also compared at the same beta (:func:`same_beta`: what a user who keeps beta and changes
+the objective sees, in error and in comm), and a front's comm reach (:func:`reach`) says
+where it can be compared at all.
 """
 
 from __future__ import annotations
@@ -116,4 +119,46 @@ def matched(
             diff, diff_sem = mean_sem([mine[i] - ref[i] for i in common])
             rows.append(Matched(level, err, err_sem, diff, diff_sem, len(common)))
         out[name] = rows
+    return out
+
+
+def separated(rows: Sequence[Matched], z: float = 2.0) -> tuple[list[float], list[float]]:
+    """The comm levels where a front is below, and where above, the reference by more than
+    ``z`` paired SEM: ``difference + z sem < 0`` and ``difference - z sem > 0``."""
+    below = [m.level for m in rows if m.difference + z * m.difference_sem < 0]
+    above = [m.level for m in rows if m.difference - z * m.difference_sem > 0]
+    return below, above
+
+
+def reach(front: Sequence[FrontPoint]) -> tuple[float, float]:
+    """The least and the largest mean comm of a front's points (nan, nan if it has none)."""
+    comms = [p.mean_comm for p in sorted_front(front)]
+    return (comms[0], comms[-1]) if comms else (float("nan"), float("nan"))
+
+
+@dataclass(frozen=True)
+class Paired:
+    """One beta: a front's mean paired difference to the reference's point at that beta."""
+
+    beta: float
+    error: float
+    error_sem: float
+    comm: float
+    comm_sem: float
+    runs: int
+
+
+def same_beta(front: Sequence[FrontPoint], reference: Sequence[FrontPoint]) -> list[Paired]:
+    """Per beta both fronts have: error and comm of ``front`` minus ``reference`` on the run
+    indices both points share (mean +- SEM)."""
+    ref = {p.beta: p for p in reference}
+    out = []
+    for p in front:
+        if p.beta not in ref:
+            continue
+        r = ref[p.beta]
+        common = sorted(set(p.error) & set(r.error))
+        e, e_sem = mean_sem([p.error[i] - r.error[i] for i in common])
+        c, c_sem = mean_sem([p.comm[i] - r.comm[i] for i in common])
+        out.append(Paired(p.beta, e, e_sem, c, c_sem, len(common)))
     return out

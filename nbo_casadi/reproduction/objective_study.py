@@ -4,9 +4,10 @@ Cells: nbo at every beta of FRONT_BETAS under each objective of OBJECTIVE_FRONTS
 team cost-to-go at three weights, the own one), on each (scene, run length) of
 OBJECTIVE_SCENES: two_uav and three_uav at their scenario's run length and at three times
 it, and two_uav from the far start. All on paired seeds. Read from them: each objective's
-front (mean error against mean comm, with SEM), and the error at matched comm levels,
-interpolated on each front run by run (:mod:`.fronts`), with its paired difference to the
-shipped objective.
+front (mean error against mean comm, with SEM); the error at matched comm levels over the
+comm range any front reaches, interpolated on each front run by run (:mod:`.fronts`), with
+its paired difference to the shipped objective and the levels where that difference exceeds
+two paired SEM; each front's comm reach; and the paired difference at the same beta.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..scenario import load_scenario
-from .fronts import FrontPoint, matched, sorted_front
+from .fronts import FrontPoint, matched, reach, same_beta, separated
 from .paper import SCENARIOS, nbo
 from .stats import CellRecords, tradeoff_point
 
@@ -38,7 +39,8 @@ OBJECTIVE_SCENES = (
     ("three_uav", 3),
     ("two_uav_far_start", 1),
 )
-N_LEVELS = 5  # matched comm levels per front, evenly spaced where every front reaches
+N_LEVELS = 7  # matched comm levels per panel, evenly spaced over the comm any front reaches
+SEPARATED_SEM = 2.0  # a matched difference counts as below / above beyond this many SEM
 
 
 def scene_steps(scene: str, steps: int | None) -> int:
@@ -65,16 +67,17 @@ def objective_cells(steps: int | None) -> list[tuple[str, dict, int]]:
 
 
 def comm_levels(fronts: dict[str, list[FrontPoint]], n: int = N_LEVELS) -> list[float]:
-    """``n`` comm levels evenly spaced over the range every front covers (its ends
-    included), or none when the fronts do not overlap."""
-    ranges = [
-        (f[0].mean_comm, f[-1].mean_comm) for f in (sorted_front(v) for v in fronts.values()) if f
-    ]
+    """``n`` comm levels evenly spaced from the least comm any front reaches to the largest
+    (the union of their ranges, not the overlap: a front that cannot reach a level shows as
+    out of reach there instead of hiding the level from every front), or none without
+    points."""
+    ranges = [reach(f) for f in fronts.values()]
+    ranges = [r for r in ranges if math.isfinite(r[0])]
     if not ranges:
         return []
-    lo, hi = max(r[0] for r in ranges), min(r[1] for r in ranges)
-    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
-        return []
+    lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
+    if hi <= lo:
+        return [float(lo)]
     return [float(x) for x in np.linspace(lo, hi, n)]
 
 
@@ -100,14 +103,26 @@ def objective_results(cell: CellRecords, runs: int, steps: int | None) -> dict:
             continue
         levels = comm_levels(fronts)
         table = matched(fronts, levels, SHIPPED) if SHIPPED in fronts else {}
+        ref = fronts.get(SHIPPED, [])
         out["panels"].append(
             {
                 "scene": scene,
                 "steps": factor * base,
                 "factor": factor,
                 "fronts": curves,
+                "reach": {name: list(reach(f)) for name, f in fronts.items()},
                 "levels": levels,
                 "matched": {name: [vars(m) for m in rows] for name, rows in table.items()},
+                "separated": {
+                    name: dict(zip(("below", "above"), separated(rows, SEPARATED_SEM), strict=True))
+                    for name, rows in table.items()
+                    if name != SHIPPED
+                },
+                "same_beta": {
+                    name: [vars(d) for d in same_beta(f, ref)]
+                    for name, f in fronts.items()
+                    if name != SHIPPED and ref
+                },
             }
         )
     return out
@@ -140,30 +155,41 @@ def objective_figures(results: dict, out: Path, small: Path | None) -> dict[str,
     return figs
 
 
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def _levels_text(levels: list[float]) -> str:
+    return ", ".join(f"{x:.2f}" for x in levels)
+
+
 def objective_markdown(results: dict, fmt) -> list[str]:
-    """The study's section: per panel, the error at matched comm levels per objective and
-    its paired difference to the shipped objective (mean +- SEM)."""
+    """The study's section: per panel, the error at matched comm levels per objective with
+    its paired difference to the shipped objective (mean +- SEM), each front's comm reach,
+    the levels where an objective is below or above the shipped one by more than
+    SEPARATED_SEM paired SEM, and the paired difference at the same beta."""
     lines = [
         "## Objectives on the error-comm front",
         "",
         f"{results['runs']} paired runs per point; betas {', '.join(map(str, results['betas']))}. "
-        "Error at each comm level interpolated on each objective's front run by run; "
-        f"difference: that objective minus the shipped one ({SHIPPED}) on the same seeds.",
+        "Error at each comm level interpolated on each objective's front run by run, at levels "
+        "spread over the comm any front reaches ('-': beyond that front's reach); difference: "
+        f"that objective minus the shipped one ({SHIPPED}) on the same seeds, where both reach.",
         "",
     ]
     for panel in results["panels"]:
         lines += [f"### {panel['scene']}, {panel['steps']} steps", ""]
         if not panel["levels"]:
-            lines += ["The fronts share no comm range.", ""]
+            lines += ["No front has points.", ""]
             continue
         head = "| objective | " + " | ".join(f"comm {x:.2f}" for x in panel["levels"]) + " |"
         lines += [head, "| --- |" + " --- |" * len(panel["levels"])]
         for name, rows in panel["matched"].items():
             cells = []
             for m in rows:
-                if not math.isfinite(m["error"]):
+                if not _finite(m["error"]):
                     cells.append("-")
-                elif name == SHIPPED:
+                elif name == SHIPPED or not _finite(m["difference"]):
                     cells.append(f"{fmt(m['error'], 1)} +- {fmt(m['error_sem'], 1)}")
                 else:
                     cells.append(
@@ -172,4 +198,41 @@ def objective_markdown(results: dict, fmt) -> list[str]:
                     )
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
+        reach_text = "; ".join(
+            f"{name} {lo:.2f}-{hi:.2f}" for name, (lo, hi) in panel["reach"].items()
+        )
+        lines += [f"Comm reach (least to largest mean comm over beta): {reach_text}.", ""]
+        sep = []
+        for name, where in panel["separated"].items():
+            parts = []
+            if where["below"]:
+                parts.append(f"below at comm {_levels_text(where['below'])}")
+            if where["above"]:
+                parts.append(f"above at comm {_levels_text(where['above'])}")
+            sep.append(f"{name}: {'; '.join(parts) or 'at no level'}")
+        lines += [
+            f"Beyond {SEPARATED_SEM:g} paired SEM of the shipped objective: "
+            + "; ".join(sep)
+            + ".",
+            "",
+        ]
+        if panel["same_beta"]:
+            betas = sorted({d["beta"] for rows in panel["same_beta"].values() for d in rows})
+            lines += [
+                "At the same beta, error difference +- SEM / comm difference to the shipped "
+                "objective:",
+                "",
+                "| objective | " + " | ".join(f"beta {b:g}" for b in betas) + " |",
+                "| --- |" + " --- |" * len(betas),
+            ]
+            for name, rows in panel["same_beta"].items():
+                at = {d["beta"]: d for d in rows}
+                cells = [
+                    f"{at[b]['error']:+.1f} +- {fmt(at[b]['error_sem'], 1)} / {at[b]['comm']:+.2f}"
+                    if b in at and _finite(at[b]["error"])
+                    else "-"
+                    for b in betas
+                ]
+                lines.append(f"| {name} | " + " | ".join(cells) + " |")
+            lines.append("")
     return lines
