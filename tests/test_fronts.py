@@ -17,7 +17,7 @@ from nbo_casadi.reproduction.fronts import (
     separated,
     sorted_front,
 )
-from nbo_casadi.reproduction.objective_study import comm_levels
+from nbo_casadi.reproduction.objective_study import comm_levels, objective_target
 
 
 def point(beta, errors, comms):
@@ -110,3 +110,24 @@ def test_same_beta_pairs_error_and_comm_by_beta_and_run():
         row.beta == 1 and row.error == pytest.approx(-4.0) and row.error_sem == pytest.approx(6.0)
     )
     assert row.comm == pytest.approx(0.0) and row.comm_sem == pytest.approx(1.0)
+
+
+def test_objective_target_fails_only_when_an_objective_is_below_beyond_2_sem_at_beta_1():
+    """The decision's target reads the same-beta rows at the scene's default beta (1 in
+    scenarios/two_uav.yaml): -3 +- 1 beats the shipped objective, -1 +- 1 does not, and a
+    row at another beta is not read."""
+
+    def panel(diff, sem, beta=1.0):
+        row = {"beta": beta, "error": diff, "error_sem": sem, "comm": 0.0, "comm_sem": 0.0}
+        return {"scene": "two_uav", "steps": 40, "same_beta": {"X": [row]}}
+
+    def status(*panels):
+        return objective_target({"panels": list(panels)})
+
+    assert status(panel(-1.0, 1.0))["status"] == "PASS"
+    failed = status(panel(-1.0, 1.0), panel(-3.0, 1.0))
+    assert failed["status"] == "FAIL"
+    assert failed["by_objective"]["shipped"]["numbers"]["beaten_on"] == [
+        "two_uav 40 steps, beta 1: X"
+    ]
+    assert status(panel(-3.0, 1.0, beta=50.0))["status"] == "FAIL"  # no row at beta 1: no evidence

@@ -446,6 +446,8 @@ def test_objective_study_writes_fronts_matched_levels_and_figures(tmp_path, monk
         (None, 3),
         (9, 9),
     }
+    (target,) = summary["targets"]  # the decision's target: the default beta, every panel
+    assert target["target"].startswith("objectives:") and target["status"] in ("PASS", "FAIL")
     text = (out / "summary.md").read_text()
     assert "## Objectives on the error-comm front" in text and "At the same beta" in text
 

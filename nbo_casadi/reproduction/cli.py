@@ -84,7 +84,7 @@ from .cost import full_size_estimate
 from .fig9_study import fig9_results
 from .figures import paper_figures, tradeoff_figure, trajectory_figures
 from .network_study import network_figures, network_results
-from .objective_study import objective_figures, objective_results
+from .objective_study import objective_figures, objective_results, objective_target
 from .paper import PAPER, SCENARIOS, STUDIES
 from .plan import cell_records, make_studies, plan_cells, run_counts
 from .stats import CellRecords, objective_rows, tradeoff_curve
@@ -183,6 +183,7 @@ def _results(
     if "objectives" in selected:
         fronts = objective_results(cell, n["runs_objectives"], common.get("steps"))
         figs.update(objective_figures(fronts, out, small))
+        targets.append(objective_target(fronts))
     fig9 = fig9_results(cell, n["runs_fig9"]) if "fig9" in selected else None
     budget = None
     if "budget" in selected:

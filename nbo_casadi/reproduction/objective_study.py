@@ -128,6 +128,44 @@ def objective_results(cell: CellRecords, runs: int, steps: int | None) -> dict:
     return out
 
 
+def objective_target(results: dict) -> dict:
+    """The target the objective decision rests on: at each scene's default beta, no other
+    objective's error below the shipped one's by more than SEPARATED_SEM paired SEM, on any
+    panel (the shipped objective is the lowest or tied where users start)."""
+    from .verdicts import pass_fail
+
+    worst, beaten = {}, []
+    for panel in results["panels"]:
+        beta = load_scenario(SCENARIOS / f"{panel['scene']}.yaml").beta
+        key = f"{panel['scene']} {panel['steps']} steps, beta {beta:g}"
+        rows = {
+            name: next((d for d in diffs if d["beta"] == beta), None)
+            for name, diffs in panel["same_beta"].items()
+        }
+        rows = {k: d for k, d in rows.items() if d is not None and _finite(d["error"])}
+        if not rows:
+            continue
+        name, d = min(rows.items(), key=lambda kv: kv[1]["error"])
+        worst[key] = {"lowest_other": name, "difference": d["error"], "sem": d["error_sem"]}
+        beaten += [
+            f"{key}: {n}"
+            for n, d in rows.items()
+            if _finite(d["error_sem"]) and d["error"] + SEPARATED_SEM * d["error_sem"] < 0
+        ]
+    status = pass_fail(bool(worst) and not beaten)
+    return {
+        "target": "objectives: at the scene's default beta no objective's error below the "
+        f"shipped one's by more than {SEPARATED_SEM:g} paired SEM, on any panel",
+        "status": status,
+        "by_objective": {
+            "shipped": {
+                "status": status,
+                "numbers": {"beaten_on": beaten, "lowest_other_by_panel": worst},
+            }
+        },
+    }
+
+
 def objective_figures(results: dict, out: Path, small: Path | None) -> dict[str, Path]:
     """One figure per (scene, run length): every objective's front with SEM bars."""
     from .figures import _mean_points, _plt, save
