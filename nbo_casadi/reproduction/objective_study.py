@@ -20,7 +20,7 @@ import numpy as np
 from ..scenario import load_scenario
 from .fronts import FrontPoint, matched, reach, same_beta, separated
 from .paper import SCENARIOS, nbo
-from .stats import CellRecords, tradeoff_point
+from .stats import CellRecords, pass_fail, tradeoff_point
 
 SHIPPED = "team, w = 0.1 (shipped)"
 OBJECTIVE_FRONTS = {
@@ -132,8 +132,6 @@ def objective_target(results: dict) -> dict:
     """The target the objective decision rests on: at each scene's default beta, no other
     objective's error below the shipped one's by more than SEPARATED_SEM paired SEM, on any
     panel (the shipped objective is the lowest or tied where users start)."""
-    from .verdicts import pass_fail
-
     worst, beaten = {}, []
     for panel in results["panels"]:
         beta = load_scenario(SCENARIOS / f"{panel['scene']}.yaml").beta

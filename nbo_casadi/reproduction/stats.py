@@ -30,6 +30,11 @@ def values(recs: list[dict], metric: str) -> list[float]:
     return [r["metrics"][metric] for r in ok(recs)]
 
 
+def pass_fail(passed: bool) -> str:
+    """'PASS' or 'FAIL'."""
+    return "PASS" if passed else "FAIL"
+
+
 def mean_sem(sample) -> tuple[float, float]:
     """Mean of a sample (nan if empty) and its standard error (nan with fewer than two)."""
     v = np.asarray(sample, float)

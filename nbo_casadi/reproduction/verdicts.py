@@ -11,7 +11,7 @@ import numpy as np
 from ..montecarlo import Study, StudyOutcome, summarize_cells
 from .paper import BETAS, CENTRAL, COMM, DIST, ERR, FIXED, GREEDY, OBJECTIVES, nbo
 from .plan import cell_key, sensitivity_variants
-from .stats import CellRecords, mean, ok, paired, paired_fraction_lower, ratio
+from .stats import CellRecords, mean, ok, paired, paired_fraction_lower, pass_fail, ratio
 
 SENS_VERDICTS = {
     "beta_up": "beta 1 -> 100: error up and comm down",
@@ -30,11 +30,6 @@ def verdict(ok_parts: list[bool]) -> str:
     if any(ok_parts):
         return "partly reproduced"
     return "not reproduced"
-
-
-def pass_fail(passed: bool) -> str:
-    """'PASS' or 'FAIL'."""
-    return "PASS" if passed else "FAIL"
 
 
 def paper_claims(
