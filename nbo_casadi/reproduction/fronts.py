@@ -85,6 +85,23 @@ def error_at(front: Sequence[FrontPoint], level: float) -> dict[int, float] | No
     return {i: (1 - t) * a[i] + t * b[i] for i in sorted(set(a) & set(b))}
 
 
+def paired_difference(a: dict[int, float], b: dict[int, float]) -> tuple[float, float, int]:
+    """Mean and SEM of a[i] - b[i] over the run indices both have, and their count."""
+    common = sorted(set(a) & set(b))
+    diff, sem = mean_sem([a[i] - b[i] for i in common])
+    return diff, sem, len(common)
+
+
+def beyond(difference: float | None, sem: float | None, z: float) -> int:
+    """-1 where a paired difference is below 0 by more than ``z`` SEM, +1 where above,
+    0 otherwise (within, or no difference or SEM to read)."""
+    if difference is None or sem is None:
+        return 0
+    if difference + z * sem < 0:
+        return -1
+    return 1 if difference - z * sem > 0 else 0
+
+
 @dataclass(frozen=True)
 class Matched:
     """An objective's error at a comm level, and its paired difference to a reference."""
@@ -115,9 +132,8 @@ def matched(
             if ref is None:
                 rows.append(Matched(level, err, err_sem, runs=len(mine)))
                 continue
-            common = sorted(set(mine) & set(ref))
-            diff, diff_sem = mean_sem([mine[i] - ref[i] for i in common])
-            rows.append(Matched(level, err, err_sem, diff, diff_sem, len(common)))
+            diff, diff_sem, runs = paired_difference(mine, ref)
+            rows.append(Matched(level, err, err_sem, diff, diff_sem, runs))
         out[name] = rows
     return out
 
@@ -125,8 +141,8 @@ def matched(
 def separated(rows: Sequence[Matched], z: float = 2.0) -> tuple[list[float], list[float]]:
     """The comm levels where a front is below, and where above, the reference by more than
     ``z`` paired SEM: ``difference + z sem < 0`` and ``difference - z sem > 0``."""
-    below = [m.level for m in rows if m.difference + z * m.difference_sem < 0]
-    above = [m.level for m in rows if m.difference - z * m.difference_sem > 0]
+    below = [m.level for m in rows if beyond(m.difference, m.difference_sem, z) < 0]
+    above = [m.level for m in rows if beyond(m.difference, m.difference_sem, z) > 0]
     return below, above
 
 
@@ -157,8 +173,7 @@ def same_beta(front: Sequence[FrontPoint], reference: Sequence[FrontPoint]) -> l
         if p.beta not in ref:
             continue
         r = ref[p.beta]
-        common = sorted(set(p.error) & set(r.error))
-        e, e_sem = mean_sem([p.error[i] - r.error[i] for i in common])
-        c, c_sem = mean_sem([p.comm[i] - r.comm[i] for i in common])
-        out.append(Paired(p.beta, e, e_sem, c, c_sem, len(common)))
+        e, e_sem, runs = paired_difference(p.error, r.error)
+        c, c_sem, _ = paired_difference(p.comm, r.comm)
+        out.append(Paired(p.beta, e, e_sem, c, c_sem, runs))
     return out

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..scenario import load_scenario
-from .fronts import FrontPoint, matched, reach, same_beta, separated
+from .fronts import FrontPoint, beyond, matched, reach, same_beta, separated
 from .paper import SCENARIOS, nbo
 from .stats import CellRecords, pass_fail, tradeoff_point
 
@@ -148,7 +148,7 @@ def objective_target(results: dict) -> dict:
         beaten += [
             f"{key}: {n}"
             for n, d in rows.items()
-            if _finite(d["error_sem"]) and d["error"] + SEPARATED_SEM * d["error_sem"] < 0
+            if beyond(d["error"], d["error_sem"], SEPARATED_SEM) < 0
         ]
     status = pass_fail(bool(worst) and not beaten)
     return {
