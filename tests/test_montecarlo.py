@@ -296,6 +296,35 @@ def test_results_of_another_study_or_a_damaged_middle_line_are_refused(tmp_path,
     assert mc_main(args) == EXIT_BAD_INPUT
 
 
+def test_run_time_counts_the_time_runs_were_in_progress_over_resumed_invocations():
+    """Hand-made run records: two workers overlapping for 100 s, a 10 min stop, then one run
+    of 30 s; a record without timing occupies its finish instant only."""
+    from nbo_casadi.reproduction.cost import run_time
+
+    def rec(finished, wall):
+        return {"finished": f"2026-01-01T00:{finished}+00:00", "timing": {"wall_time": wall}}
+
+    records = [
+        rec("01:40", 100.0),  # 00:00:00-00:01:40
+        rec("01:00", 50.0),  # 00:00:10-00:01:00, inside the first
+        rec("02:10", 20.0),  # 00:01:50-00:02:10: a 10 s gap, the same stretch
+        rec("12:40", 30.0),  # 00:12:10-00:12:40: after a 10 min stop, a second stretch
+        {"finished": "2026-01-01T00:12:40+00:00", "timing": None},  # a failed run
+    ]
+    rt = run_time(records)
+    assert rt["seconds"] == pytest.approx(130.0 + 30.0)
+    assert rt["stretches"] == 2
+    assert rt["first_start"] == "2026-01-01T00:00:00+00:00"
+    assert rt["last_finish"] == "2026-01-01T00:12:40+00:00"
+    assert run_time(records, break_s=5.0)["stretches"] == 3  # the 10 s gap now breaks too
+    assert run_time([]) == {
+        "seconds": 0.0,
+        "stretches": 0,
+        "first_start": None,
+        "last_finish": None,
+    }
+
+
 def test_reproduce_paper_tool_writes_every_figure_and_a_verdict_per_claim(tmp_path):
     from nbo_casadi.reproduction import SENS_VERDICTS, TRADEOFF_BETAS, main
 
@@ -385,7 +414,11 @@ def test_network_study_writes_its_figures_and_paired_numbers(tmp_path, monkeypat
     text = doc.read_text()
     assert "old pass" not in text and text.count(RECORD_BEGIN) == 1
     assert text.startswith("# Doc\n\nprose\n") and text.endswith("## After\n")
-    assert "Wall time of the last recorded pass" in text and "--only network" in text
+    assert (
+        "Wall time of the last recorded invocation" in text
+        and "Run time of these results" in text
+        and "--only network" in text
+    )
     summary = json.loads((out / "summary.json").read_text())
     net = summary["network"]
     assert net["runs"] == 2 and set(net["scenes"]) == {"two_uav", "three_uav"}

@@ -15,7 +15,8 @@ The parts, one concept each:
 - :mod:`.figures` -- the trajectory, cumulative-frequency and trade-off figures;
 - :mod:`.network_study` -- the delayed and lost messages study: its cells, statistics,
   figures and summary section;
-- :mod:`.cost` -- the estimate of a full-size pass from the measured run times;
+- :mod:`.cost` -- what a pass costs: its results' run time over every invocation, and the
+  estimate of a full-size pass from the measured run times;
 - :mod:`.summary` -- ``summary.json`` and ``summary.md``;
 - :mod:`.cli` -- the command line, ``main(argv) -> int``.
 
@@ -23,7 +24,7 @@ Every public name is re-exported here: ``from nbo_casadi.reproduction import mai
 """
 
 from .cli import main, parse_args
-from .cost import full_size_estimate
+from .cost import full_size_estimate, run_time
 from .figures import (
     DPI,
     SMALL_DPI,
@@ -156,6 +157,7 @@ __all__ = [
     "ratio",
     "reproduction_targets",
     "run_counts",
+    "run_time",
     "run_trajectories",
     "save",
     "scaled",

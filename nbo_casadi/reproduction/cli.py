@@ -50,8 +50,9 @@ Writes PNGs (``--figures DIR`` also saves small copies there, e.g. ``docs/figure
 section 6 makes (Figs 4-9, its decision time), whether our numbers reproduce it; the targets
 the shipped objective (docs/model.md, 9: the truncated sum plus the ECTG) is held to
 (PASS/FAIL, with the numbers, under both objectives); the per-beta comparison of the two
-objectives; the trade-off curves; the sensitivity table; wall times and an estimate of a
-full-size pass.
+objectives; the trade-off curves; the sensitivity table; the wall time of this invocation,
+the run time of the results over every invocation that computed them (a pass stopped and
+resumed), and an estimate of a full-size pass.
 
 Exit codes: 0 success, 2 bad input (flags, ``--set`` overrides, the cells they make, the
 engine's options), each with a line ``nbo-reproduce: error: ...`` on stderr.
@@ -80,7 +81,7 @@ from ..montecarlo import (
 )
 from ..scenario import SEARCHES, ScenarioError, load_scenario, parse_set
 from .budget_study import budget_figures, budget_results
-from .cost import full_size_estimate
+from .cost import full_size_estimate, run_time
 from .fig9_study import fig9_results
 from .figures import paper_figures, tradeoff_figure, trajectory_figures
 from .network_study import network_figures, network_results
@@ -135,8 +136,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument(
         "--record",
         metavar="FILE",
-        help="also write this pass's wall time and configuration into FILE (e.g. "
-        "docs/reproduction.md), replacing the block an earlier pass wrote there",
+        help="also write this invocation's wall time, the results' run time over every "
+        "invocation and the configuration into FILE (e.g. docs/reproduction.md), replacing "
+        "the block an earlier pass wrote there",
     )
     return ap.parse_args(argv)
 
@@ -301,6 +303,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             studies[s].name: float(sum(r["timing"]["wall_time"] for r in o.records))
             for s, o in outcomes.items()
         },
+        # every invocation that computed these results (a pass stopped and resumed)
+        "run_time": run_time(r for o in outcomes.values() for r in o.records),
         "full_size_estimate": estimate,
         "figures": {k: str(v.name) for k, v in figs.items()},
         "small_figures": str(small) if small is not None else None,

@@ -1,7 +1,12 @@
-"""What a full-size pass would cost: the per-run wall times measured in this pass, scaled to
-the run counts at runs-scale 1 and the scenarios' full run length."""
+"""What a pass costs: the time its runs took over every invocation that computed them
+(:func:`run_time`), and what a full-size pass would cost (:func:`full_size_estimate`: the
+per-run wall times measured in this pass, scaled to the run counts at runs-scale 1 and the
+scenarios' full run length)."""
 
 from __future__ import annotations
+
+from collections.abc import Iterable
+from datetime import datetime, timezone
 
 import numpy as np
 
@@ -9,6 +14,38 @@ from ..montecarlo import Study, StudyOutcome
 from ..scenario import load_scenario
 from .plan import Planned
 from .stats import ok
+
+BREAK_S = 60.0  # s: a longer time with no run in progress ends a stretch (a stopped pass)
+
+
+def run_time(records: Iterable[dict], break_s: float = BREAK_S) -> dict:
+    """The wall time during which the runs of ``records`` were computed, over however many
+    invocations computed them: each run occupies [finished - wall_time, finished]; the
+    intervals are merged into stretches where no gap exceeds ``break_s``, and the time is the
+    stretches' summed length (a pass stopped and resumed counts its running time only; the
+    set-up before the first run and the figures after the last are not in it)."""
+    spans = sorted(
+        (t - ((r.get("timing") or {}).get("wall_time") or 0.0), t)
+        for r in records
+        if r.get("finished")
+        for t in [datetime.fromisoformat(r["finished"]).timestamp()]
+    )
+    stretches: list[list[float]] = []
+    for start, end in spans:
+        if stretches and start <= stretches[-1][1] + break_s:
+            stretches[-1][1] = max(stretches[-1][1], end)
+        else:
+            stretches.append([start, end])
+
+    def iso(t: float) -> str:
+        return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="seconds")
+
+    return {
+        "seconds": float(sum(end - start for start, end in stretches)),
+        "stretches": len(stretches),
+        "first_start": iso(stretches[0][0]) if stretches else None,
+        "last_finish": iso(stretches[-1][1]) if stretches else None,
+    }
 
 
 def full_size_estimate(

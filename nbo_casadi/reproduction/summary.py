@@ -218,11 +218,13 @@ def summary_markdown(summary: dict) -> str:
         "",
         "## Cost",
         "",
-        f"Wall time of this pass: {w['total']:.0f} s ("
+        f"Wall time of this invocation: {w['total']:.0f} s ("
         + ", ".join(f"{k} {v:.0f} s" for k, v in w.items() if k != "total")
         + f"); runs computed {_fmt(summary['runs_computed'])}, reused from earlier passes "
         f"{_fmt(summary['runs_reused'])}. Run wall times summed over every run in the results "
         f"(whichever pass computed it): {_fmt(summary['run_seconds_in_results'], 0)} s.",
+        "",
+        run_time_sentence(summary["run_time"]),
         "",
         f"Estimated runs-scale 1 pass of these studies (full run length, H = "
         f"{est['horizon_measured']}): {est['serial_hours']:.1f} h serial, "
@@ -230,6 +232,19 @@ def summary_markdown(summary: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def run_time_sentence(rt: dict) -> str:
+    """The sentence on the results' run time over every invocation (:func:`cost.run_time`)."""
+    if not rt["stretches"]:
+        return "No runs in the results."
+    return (
+        f"**Run time of these results: {rt['seconds'] / 3600:.2f} h** (the wall time during "
+        f"which at least one of their runs was in progress, over {rt['stretches']} "
+        f"stretch{'es' if rt['stretches'] > 1 else ''} of computing between "
+        f"{rt['first_start']} and {rt['last_finish']}; a pass stopped and resumed counts its "
+        "running time only)."
+    )
 
 
 def write_summary_files(summary: dict, out: Path) -> Path:
@@ -258,14 +273,15 @@ def record_wall_time(path: Path, summary: dict, argv) -> Path:
         [
             RECORD_BEGIN,
             "",
-            f"**Wall time of the last recorded pass: {w['total'] / 60:.1f} min** "
+            f"**Wall time of the last recorded invocation: {w['total'] / 60:.1f} min** "
             f"({time.strftime('%Y-%m-%d', time.gmtime())}, `nbo-reproduce {args}`; "
             f"{cfg['engine']}): "
             + ", ".join(f"{k} {v / 60:.1f} min" for k, v in w.items() if k != "total")
             + f". Studies {', '.join(cfg['studies'])}; runs per kind {_fmt(cfg['runs'])}; "
             f"runs computed {_fmt(summary['runs_computed'])}, reused "
             f"{_fmt(summary['runs_reused'])}; code {', '.join(versions) or '-'}. "
-            f"A runs-scale 1 pass of these studies, estimated from their runs' wall times: "
+            + run_time_sentence(summary["run_time"])
+            + " A runs-scale 1 pass of these studies, estimated from their runs' wall times: "
             f"{est['wall_hours_with_workers'] * 60:.0f} min with {est['workers']} workers "
             f"({est['serial_hours'] * 60:.0f} min serial).",
             "",
