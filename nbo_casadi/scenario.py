@@ -99,7 +99,7 @@ SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
     "planner.search": (str, "fast", _one_of(*SEARCHES), "comm-sequence search"),
     "planner.max_solves": (
         int,
-        3,
+        2,
         _within(1, 1000),
         "NLPs the fast search solves per decision at most, [1, 1000]",
     ),
@@ -314,7 +314,7 @@ class Scenario:
     delay_steps: int = 0  # d: a message sent at k is fused at k + 1 + d
     loss_probability: float = 0.0  # p: each message lost independently
     delay_aware: bool = True  # the planner books d and p (else: next step, in full)
-    max_solves: int = 3  # the fast search's NLP budget per decision
+    max_solves: int = 2  # the fast search's NLP budget per decision
     comm_budget: float = 0.0  # C: each agent's mean comm cost per step (0 = off)
     budget_gain: float = 0.5  # eta of the budget's dual step (nbo_casadi.budget)
     budget_beta_min: float = 0.01

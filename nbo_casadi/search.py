@@ -5,20 +5,19 @@ parameters (relay paths fixed at the warm-start positions), then the true cost i
 re-evaluated at the solved positions with Dijkstra path lengths. The lowest true cost wins.
 
 ``exhaustive`` enumerates all (1 + (N-1)(L+1))^H sequences: exact, exponential.
-``fast`` (the default) searches them locally from two starts and solves up to
-``max_solves`` NLPs (``planner.max_solves``, 3): polynomial (docs/performance.md has its
+``fast`` (the default) searches them locally from the warm start and solves up to
+``max_solves`` NLPs (``planner.max_solves``, 2): polynomial (docs/performance.md has its
 quality table).
 
 ``fast``: an agent-frame build (:class:`AgentFrame`) books only the agent's own sensor;
 :class:`SequenceScorer` evaluates the true cost J(x, sequence) of many sequences on one fixed
 joint trajectory x in one vectorised call; a best-improvement local search over single-step
-changes and swaps finds a cheap sequence on that trajectory. The search starts from two
-basins (the local-search pick on the warm start, and "talk every step"), solves their NLPs,
-searches each solved trajectory again and solves its cheaper picks, then the incumbent's
-runners-up within ``explore_margin`` of it, up to ``max_solves`` NLPs. The plan is the lowest
-true cost found: a solved candidate, or a sequence scored on a solved trajectory (that
-trajectory with its messages). The measurements behind this design are in
-docs/performance.md.
+changes and swaps finds a cheap sequence on that trajectory. The search solves the pick on
+the warm-start trajectory, searches each solved trajectory again and solves its cheaper
+picks, then the incumbent's runners-up within ``explore_margin`` of it, up to
+``max_solves`` NLPs. The plan is the lowest true cost found: a solved candidate, or a
+sequence scored on a solved trajectory (that trajectory with its messages). The
+measurements behind this design are in docs/performance.md.
 """
 
 from __future__ import annotations
@@ -156,8 +155,8 @@ def warm_start_applies(
     """True when a candidate with parameters p is near the solved parent (x*, p_parent):
     J(x*, p) - J(x*, p_parent) <= WARM_START_MAX_RISE |J(x*, p_parent)|. A candidate that
     costs less at the parent's point (its messages inform the same trajectory) is refined
-    from there; one that costs much more (e.g. "talk every step" at a high beta, whose
-    optimum has the UAVs close in to make the messages cheap) has its optimum far away,
+    from there; one that costs much more (e.g. many messages at a high beta, whose optimum
+    has the UAVs close in to make the messages cheap) has its optimum far away,
     where IPOPT's warm start (small barrier parameter) crawls and a cold start is faster.
     False without a warm-start solver (``solver.warm_start`` off): nothing to evaluate."""
     if problem.warm_solver is None:
@@ -485,15 +484,13 @@ def fast_search(
     step: int,
     x_guess: np.ndarray,
     keep_all: bool = False,
-    max_solves: int = 3,
+    max_solves: int = 2,
     explore_margin: float = 0.02,
 ) -> Plan:
-    """Alternate comm and kinematics from two starts (design and numbers in the module
+    """Alternate comm and kinematics from the warm start (design and numbers in the module
     docstring).
 
-    1. Two seeds, each solved as an NLP: the local-search pick on the warm-start trajectory
-       (the quiet basin), and "talk every step" (each step's best single message on that
-       trajectory: the basin where the UAVs close in to make messages cheap).
+    1. The seed: the local-search pick on the warm-start trajectory, solved as an NLP.
     2. Each solved incumbent's own trajectory is searched again from its sequence; the
        picks that are cheaper there than the incumbent are solved next, cheapest first,
        and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
@@ -501,11 +498,11 @@ def fast_search(
        within ``explore_margin`` (2 %) of its cost there.
     The lowest true cost found wins: a solved candidate, or a sequence scored on a solved
     trajectory, flown on that trajectory (a pick the budget left unsolved still counts at
-    its parent's kinematics). Every NLP has the relay paths fixed
-    at the guess positions, as in :func:`exhaustive_search`. The first seed is solved from
-    ``x_guess``; every later candidate from the primal-dual solution of the candidate whose
-    trajectory proposed it when that is near (:func:`warm_start_applies`), else from
-    ``x_guess`` (``solver.warm_start`` off: all from ``x_guess``)."""
+    its parent's kinematics). Every NLP has the relay paths fixed at the guess positions, as
+    in :func:`exhaustive_search`. The seed is solved from ``x_guess``; every later candidate
+    from the primal-dual solution of the candidate whose trajectory proposed it when that is
+    near (:func:`warm_start_applies`), else from ``x_guess`` (``solver.warm_start`` off: all
+    from ``x_guess``)."""
     start = time.perf_counter()
     frame = (
         AgentFrame(problem, inputs, agent) if AgentFrame.applies(problem, inputs, agent) else None
@@ -548,23 +545,11 @@ def fast_search(
         done = [(seq, v) for seq, v in tried.items() if v is not None]
         return min(done, key=lambda item: item[1][1]) if done else None
 
-    # the two seeds, from the warm-start trajectory
+    # the seed: the local-search pick on the warm-start trajectory
     scorer = SequenceScorer(fp, fin, fagent, step, xg)
     quiet, _ = scorer.descend([0] * H)
-    alone = [  # every single message on its own: (step, option, indices)
-        (k, o, tuple(o if n == k else 0 for n in range(H)))
-        for k in range(H)
-        for o in range(1, len(scorer.options[k]))
-    ]
-    if alone:
-        scorer.evaluate([indices for _, _, indices in alone])
-    singles = [  # each step's best message alone (option index; 0 = none available)
-        min(((scorer.seen[i], o) for n, o, i in alone if n == k), default=(0.0, 0))[1]
-        for k in range(H)
-    ]
     n_scored += scorer.n_evaluated
-    first, second = scorer.sequence(quiet), scorer.sequence(singles)
-    queue = [(first, None)] + ([(second, first)] if second != first else [])
+    queue: list[tuple[CommSequence, CommSequence | None]] = [(scorer.sequence(quiet), None)]
     searched: dict[CommSequence, SequenceScorer] = {}
     while queue and len(tried) < max_solves:
         for seq, parent in queue:

@@ -17,7 +17,7 @@ planner:
   history: 1               # L [steps] (our default): exhaustive would be 3^6 = 729 NLPs/decision
   beta: 1.0                # weight of the communication cost (paper: 1, 50, 100)
   search: fast             # fast (default: local search, README "Performance") | exhaustive (exact)
-  max_solves: 3            # the fast search solves at most this many NLPs per decision
+  max_solves: 2            # the fast search solves at most this many NLPs per decision
 
 uav:
   speed_min: 10.0          # Vmin [m/s]

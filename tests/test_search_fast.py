@@ -217,7 +217,7 @@ def test_explore_margin_only_cuts_runner_up_solves(scene):
     }
     assert plans[0.0].n_candidates <= plans[0.02].n_candidates <= plans[np.inf].n_candidates
     default_budget = inspect.signature(fast_search).parameters["max_solves"].default
-    assert plans[np.inf].n_candidates == default_budget == 3
+    assert plans[np.inf].n_candidates == default_budget == 2
     for plan in plans.values():
         assert plan.cost <= exact.cost * (1 + GAP) + 1e-9
 

@@ -194,7 +194,7 @@ def bench_timing(snaps: dict, n_exhaustive: dict, passes: int = 3) -> dict:
     return out
 
 
-BUDGETS = (2, 3, 4)  # max_solves of the fast search compared in the quality section
+BUDGETS = (1, 2, 3)  # max_solves of the fast search compared in the quality section
 # the exact reference: every candidate solved from the plan, to IPOPT's tight tolerance
 REFERENCE_SOLVER = {
     "solver.warm_start": False,
