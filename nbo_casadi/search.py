@@ -112,6 +112,17 @@ def true_cost(
 SEPARATION_TOL = 1e-6  # m: a plan this far short of its separation rows counts as violating
 
 
+def backup_start(problem: NBOProblem, inputs: PlanInputs) -> np.ndarray:
+    """The plan in which every UAV flies its backup circle: f = 0, phi = sigma_j phi_max
+    (sigma_j its committed side, +1 where none is committed), rolled out from the current
+    states."""
+    st, sc = problem.structure, problem.scenario
+    sides = np.ones(st.n_uavs) if inputs.backup_sides is None else inputs.backup_sides
+    controls = np.zeros((st.n_uavs, st.horizon, 2))
+    controls[:, :, 1] = np.asarray(sides, float)[:, None] * sc.phi_max
+    return problem.rollout(inputs.uav_states, controls)
+
+
 def retry_separation(
     problem: NBOProblem, inputs: PlanInputs, agent: int, plan: Plan, x_guess: np.ndarray
 ) -> int:
@@ -127,10 +138,7 @@ def retry_separation(
     p_none = problem.pack_params(inputs, CommParams.none(st))
     comm = encode_comm(st, agent, plan.sequence, problem.positions(x_guess, p_none), sc.comm_range)
     p = problem.pack_params(inputs, comm)
-    sides = np.ones(st.n_uavs) if inputs.backup_sides is None else inputs.backup_sides
-    controls = np.zeros((st.n_uavs, st.horizon, 2))
-    controls[:, :, 1] = np.asarray(sides, float)[:, None] * sc.phi_max
-    sol = problem.solve(p, problem.rollout(inputs.uav_states, controls))
+    sol = problem.solve(p, backup_start(problem, inputs))
     plan.iterations += max(sol.iterations, 0)
     plan.n_candidates += 1
     if not sol.success:
@@ -496,6 +504,8 @@ def fast_search(
        and searched in turn, until no pick is new or ``max_solves`` NLPs are spent.
     3. Budget left goes to the best incumbent's runners-up on its own trajectory, those
        within ``explore_margin`` (2 %) of its cost there.
+    4. When every solve failed: the silent plan from ``x_guess`` (if not solved yet), then
+       from the backup-circle plan (:func:`backup_start`).
     The lowest true cost found wins: a solved candidate, or a sequence scored on a solved
     trajectory, flown on that trajectory (a pick the budget left unsolved still counts at
     its parent's kinematics). Every NLP has the relay paths fixed at the guess positions, as
@@ -520,10 +530,10 @@ def fast_search(
     params: dict[CommSequence, np.ndarray] = {}
     failed, iterations, statuses, n_scored = 0, 0, set(), 0
 
-    def solve(seq: CommSequence, parent: CommSequence | None = None):
-        """Solve ``seq``'s NLP from x_guess, or from the solution of ``parent`` (the solved
-        candidate whose trajectory proposed it) when there is one and it is near
-        (:func:`warm_start_applies`)."""
+    def solve(seq: CommSequence, parent: CommSequence | None = None, start=None):
+        """Solve ``seq``'s NLP from ``start`` (default x_guess), or from the solution of
+        ``parent`` (the solved candidate whose trajectory proposed it) when there is one and
+        it is near (:func:`warm_start_applies`)."""
         nonlocal failed, iterations
         comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range, guess_paths)
         p = params[seq] = fp.pack_params(fin, comm)
@@ -531,7 +541,7 @@ def fast_search(
         if tried.get(parent) is not None:
             near = warm_start_applies(fp, tried[parent][0].x, params[parent], p)
             warm = tried[parent][0].start if near else None
-        sol = fp.solve(p, xg, warm)
+        sol = fp.solve(p, xg if start is None else start, warm)
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
         if not sol.success:
@@ -582,6 +592,10 @@ def fast_search(
     silent = (None,) * H
     if best_solved() is None and silent not in tried:
         solve(silent)  # the searched picks failed: the silent plan is the safe fallback
+    retries = 0
+    if best_solved() is None:  # that failed too: the silent plan from another start
+        retries = 1
+        solve(silent, start=backup_start(fp, fin))
 
     incumbent = best_solved()
     if incumbent is None:
@@ -598,7 +612,7 @@ def fast_search(
                 cost, terms = true_cost(fp, x, fin, fagent, seq)
         best = Plan(x, cost, seq, sol.status, 0, 0, 0, 0.0, terms)
         best.mark_separation(fp, fp.pack_params(fin, CommParams.none(st)))
-    best.n_candidates, best.n_failed, best.iterations = len(tried), failed, iterations
+    best.n_candidates, best.n_failed, best.iterations = len(tried) + retries, failed, iterations
     best.n_scored = n_scored
     retry_separation(fp, fin, fagent, best, xg)
     if keep_all:

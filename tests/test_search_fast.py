@@ -284,3 +284,35 @@ def test_plan_is_the_cheapest_found_at_its_true_cost(scene, budget):
     assert plan.cost == pytest.approx(want, rel=1e-12)
     assert plan.n_candidates <= budget
     assert plan.cost <= min(cost for _, cost in plan.candidates) * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("beta", [1.0, 200.0])
+def test_a_decision_whose_every_solve_fails_retries_the_silent_plan_from_the_backup_start(
+    scene, beta, monkeypatch
+):
+    """IPOPT fails wherever it starts from the warm start (a stand-in for a hard snapshot):
+    the searched picks and the silent plan from the warm start fail, and the silent plan is
+    solved once more from the backup-circle plan, so the decision still has a plan, the
+    silent one, at its true cost."""
+    from nbo_casadi import nbo as nbo_mod
+    from nbo_casadi.search import backup_start
+
+    problem, inputs, x0 = _case(scene, 1, beta)
+    frame = AgentFrame(problem, inputs, 1)
+    backup = backup_start(frame.problem, frame.inputs)
+    solve = nbo_mod.NBOProblem.solve
+    starts = []
+
+    def failing_unless_backup(self, p, x, warm=None):
+        starts.append(np.allclose(x, backup))
+        if starts[-1]:
+            return solve(self, p, x, warm)
+        return nbo_mod.SolveResult(np.asarray(x, float), float("nan"), "failed", False, 3, 0.0)
+
+    monkeypatch.setattr(nbo_mod.NBOProblem, "solve", failing_unless_backup)
+    plan = fast_search(problem, inputs, 1, 3, x0)
+    assert plan.success and plan.sequence == (None,) * scene.horizon
+    assert starts[-1] and not any(starts[:-1])  # the backup start only after the others
+    assert plan.n_failed == len(starts) - 1 and plan.n_candidates == len(starts)
+    want, _ = true_cost(problem, plan.x, inputs, 1, plan.sequence)
+    assert plan.cost == pytest.approx(want, rel=1e-12)
