@@ -528,13 +528,13 @@ def fast_search(
 
     tried: dict[CommSequence, tuple | None] = {}
     params: dict[CommSequence, np.ndarray] = {}
-    failed, iterations, statuses, n_scored = 0, 0, set(), 0
+    solves, failed, iterations, statuses, n_scored = 0, 0, 0, set(), 0
 
     def solve(seq: CommSequence, parent: CommSequence | None = None, start=None):
         """Solve ``seq``'s NLP from ``start`` (default x_guess), or from the solution of
         ``parent`` (the solved candidate whose trajectory proposed it) when there is one and
         it is near (:func:`warm_start_applies`)."""
-        nonlocal failed, iterations
+        nonlocal solves, failed, iterations
         comm = encode_comm(st, fagent, seq, guess_positions, sc.comm_range, guess_paths)
         p = params[seq] = fp.pack_params(fin, comm)
         warm = None
@@ -542,6 +542,7 @@ def fast_search(
             near = warm_start_applies(fp, tried[parent][0].x, params[parent], p)
             warm = tried[parent][0].start if near else None
         sol = fp.solve(p, xg if start is None else start, warm)
+        solves += 1
         iterations += max(sol.iterations, 0)
         statuses.add(sol.status)
         if not sol.success:
@@ -592,9 +593,7 @@ def fast_search(
     silent = (None,) * H
     if best_solved() is None and silent not in tried:
         solve(silent)  # the searched picks failed: the silent plan is the safe fallback
-    retries = 0
     if best_solved() is None:  # that failed too: the silent plan from another start
-        retries = 1
         solve(silent, start=backup_start(fp, fin))
 
     incumbent = best_solved()
@@ -612,7 +611,7 @@ def fast_search(
                 cost, terms = true_cost(fp, x, fin, fagent, seq)
         best = Plan(x, cost, seq, sol.status, 0, 0, 0, 0.0, terms)
         best.mark_separation(fp, fp.pack_params(fin, CommParams.none(st)))
-    best.n_candidates, best.n_failed, best.iterations = len(tried) + retries, failed, iterations
+    best.n_candidates, best.n_failed, best.iterations = solves, failed, iterations
     best.n_scored = n_scored
     retry_separation(fp, fin, fagent, best, xg)
     if keep_all:
