@@ -20,13 +20,17 @@ The public face for scripts (:mod:`nbo_casadi.api`)::
 from __future__ import annotations
 
 import importlib
+from importlib import metadata
 
-__version__ = "0.1.0"
+try:
+    __version__ = metadata.version(__name__)  # pyproject.toml's, as installed
+except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+    __version__ = "0+unknown"
 
 # name -> module; imported on first use (PEP 562), so that ``import nbo_casadi`` and the
 # command-line tools do not load CasADi before they need it
 _PUBLIC = {
-    "POLICIES": "policies",
+    "POLICIES": "scenario",
     "RunResult": "simulation",
     "Scenario": "scenario",
     "ScenarioError": "scenario",
@@ -53,7 +57,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SimulationError",
-    "scenario",
+    "make_scenario",
     "simulate",
     "study",
 ]

@@ -3,7 +3,7 @@
 The problem shown is the one the policy really solves: the scenario is simulated with the
 policy's own planner to step K (:mod:`nbo_casadi.simulation`'s step functions), then the
 planner is run on agent I's view while every :meth:`NBOProblem.solve` call is recorded
-(:func:`capture_solves`). Every policy of :data:`nbo_casadi.policies.POLICIES` solves its
+(:func:`capture_solves`). Every policy of :data:`nbo_casadi.policies.PLANNERS` solves its
 NLPs through that method, so a new policy is inspected without code here. Without
 ``--solve`` the recorded calls return "not solved" at once (the planner then takes its
 fallback, which is discarded): that yields the NLP and every candidate's parameters without

@@ -58,7 +58,7 @@ from .compile import LazySolver, SolverVariant, compile_enabled
 from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
-from .scenario import LIFTED_FROM_SENSOR_PAIRS, SCHEMA, Scenario
+from .scenario import LIFTED_FROM_SENSOR_PAIRS, Scenario
 from .sensor import measurement_covariance
 from .separation import (
     SEPARATION_OUTPUTS,
@@ -743,7 +743,7 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
     and solve faster nested)."""
-    choice = dict(scenario.solver).get("formulation", SCHEMA["solver.formulation"][1])
+    choice = scenario.solver_formulation
     if choice == "auto":
         return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"
@@ -799,6 +799,8 @@ def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
         description="",
         seed=0,
         steps=1,
+        declared_n_uavs=0,
+        declared_n_targets=0,
         beta=0.0,
         uav_states=(),
         target_states=(),

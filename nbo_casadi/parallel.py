@@ -71,10 +71,10 @@ def _get_pool(scenario, policy: str, n: int) -> ProcessPoolExecutor:
 def plan_views(planner, views: list, scenario) -> list:
     """Every agent's decision for ``views``: in ``NBO_WORKERS`` processes when asked for and
     the planner is a registered policy of ``scenario``, else serially."""
-    from .policies import POLICIES
+    from .policies import PLANNERS
 
     n = min(workers(), len(views))
-    if n <= 1 or planner.name not in POLICIES:
+    if n <= 1 or planner.name not in PLANNERS:
         return [planner.plan(view) for view in views]
     pool = _get_pool(scenario, planner.name, n)
     return list(pool.map(_plan, views))

@@ -2,7 +2,7 @@
 
 Decentralized means it: a planner receives an :class:`AgentView` (the agent's own tracks,
 the UAV states of everyone, its own memory) and nothing else, and returns a
-:class:`Decision` for its own UAV only. Policies are chosen by name from :data:`POLICIES`.
+:class:`Decision` for its own UAV only. Policies are chosen by name from :data:`PLANNERS`.
 
 - ``nbo``: the Dec-POMDP NBO plan (docs/model.md, 9): joint kinematic
   controls of all UAVs and the agent's own comm sequence.
@@ -36,7 +36,7 @@ import numpy as np
 from .backup import propose
 from .kinematics import level_flight
 from .nbo import CommParams, CommSequence, NBOProblem, PlanInputs, ProblemStructure, build_problem
-from .scenario import Scenario
+from .scenario import POLICIES, Scenario
 from .search import SEARCHES, Plan, solve_sequences
 
 
@@ -308,7 +308,8 @@ def centralized_planner(scenario: Scenario) -> Planner:
     return Planner("centralized", plan, fuse_all=True)
 
 
-POLICIES: dict[str, Callable[[Scenario], Planner]] = {
+# name (scenario.POLICIES, the policy key's choices) -> the planner's factory
+PLANNERS: dict[str, Callable[[Scenario], Planner]] = {
     "nbo": nbo_planner,
     "greedy": greedy_planner,
     "fixed": fixed_planner,
@@ -319,6 +320,6 @@ POLICIES: dict[str, Callable[[Scenario], Planner]] = {
 def make_planner(scenario: Scenario, name: str | None = None) -> Planner:
     """The planner of policy ``name`` (default: the scenario's) for this scenario."""
     name = name or scenario.policy
-    if name not in POLICIES:
+    if name not in PLANNERS:
         raise ValueError(f"policy '{name}' is not implemented (available: {', '.join(POLICIES)})")
-    return POLICIES[name](scenario)
+    return PLANNERS[name](scenario)

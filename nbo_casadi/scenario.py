@@ -1,15 +1,18 @@
 """Scenario files: every model parameter the paper does not fix, named, with units, validated.
 
-A scenario is a YAML mapping of sections (see ``scenarios/two_uav.yaml``). Loading checks
-every key against :data:`SCHEMA`; any problem raises :class:`ScenarioError` whose message
-names the file and the key. :func:`load_scenario` returns a frozen :class:`Scenario`.
+A scenario is a YAML mapping of sections (see ``scenarios/two_uav.yaml``). Each key is
+declared once, as a field of :class:`Scenario` made by :func:`key`: its place in the file, its
+type, default, bounds, meaning and whether it shapes the NLP. From those declarations come the
+validation, the resolved dataclass, the model key of an NLP build (:meth:`Scenario.model_key`)
+and the documented table of keys (:func:`keys_markdown`, ``docs/scenario_keys.md``).
+Loading checks every key; any problem raises :class:`ScenarioError` whose message names the
+file and the key. :func:`load_scenario` returns a frozen :class:`Scenario`.
 
-Bounds. Every number must be finite, and lie within the sane magnitudes of :data:`SCHEMA`
-(its doc column states them), e.g. coordinates ``|x|, |y| <= 1e6`` m, speeds ``<= 1e3``
-m/s, ``comm_range <= 1e7`` m, variances in ``[1e-6, 1e12]``, noise standard deviations
-``>= 1e-6``. Values beyond them are physically meaningless for this model and only reach
-numerical overflow or singular covariances. Initial speeds must lie in ``[Vmin, Vmax]``
-and ``Vmin < Vmax``.
+Bounds. Every number must be finite and lie within its key's bounds, the sane magnitudes
+of the model, e.g. coordinates ``|x|, |y| <= 1e6`` m, speeds ``<= 1e3`` m/s, ``comm_range <=
+1e7`` m, variances in ``[1e-6, 1e12]``, noise standard deviations ``>= 1e-6``. Values beyond
+them are physically meaningless for this model and only reach numerical overflow or singular
+covariances. Initial speeds must lie in ``[Vmin, Vmax]`` and ``Vmin < Vmax``.
 
 Size caps, checked before anything is built (:func:`problem_size`):
 
@@ -27,6 +30,7 @@ Size caps, checked before anything is built (:func:`problem_size`):
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 from collections.abc import Callable, Mapping
@@ -41,292 +45,272 @@ class ScenarioError(ValueError):
     """A scenario file or override is malformed; the message names the file and the key."""
 
 
-# key -> (type, default (None = required), check(value, raw) -> error text or None, doc)
-Check = Callable[[Any], "str | None"]
+@dataclass(frozen=True)
+class Key:
+    """One scenario key as the file has it: ``path`` (dotted: ``section.name``), its type,
+    its default in the file's units, its meaning (``doc``, with the unit) and its bounds:
+    ``bounds = (lo, hi)`` with ``open`` naming the strict ends ("lo", "hi", "both"), or
+    ``choices``. ``model``: the value shapes the NLP build (it is in the model key).
+    ``to_field``: the conversion from the file's units to the field's (degrees to radians)."""
 
+    path: str
+    type: type
+    default: Any
+    doc: str
+    bounds: tuple[float, float] | None = None
+    open: str = ""
+    choices: tuple[str, ...] | None = None
+    model: bool = False
+    to_field: Callable[[Any], Any] | None = None
 
-def _nonneg(v):
-    return None if v >= 0 else "must be >= 0"
+    @property
+    def section(self) -> str:
+        return self.path.rpartition(".")[0]
 
+    def bounds_text(self) -> str:
+        """The admissible values as the docs and error messages state them."""
+        if self.choices is not None:
+            return " | ".join(self.choices)
+        if self.bounds is None:
+            return ""
+        lo, hi = (_number(b) for b in self.bounds)
+        if self.bounds[1] == math.inf:
+            return f"> {lo}" if self.open in ("lo", "both") else f">= {lo}"
+        left = "(" if self.open in ("lo", "both") else "["
+        right = ")" if self.open in ("hi", "both") else "]"
+        return f"{left}{lo}, {hi}{right}"
 
-def _between_open(lo, hi):
-    return lambda v: None if lo < v < hi else f"must be in ({lo}, {hi})"
-
-
-def _within(lo, hi, lo_open=False, hi_open=False):
-    """Check lo <= v <= hi (``lo_open``/``hi_open``: strict)."""
-
-    def check(v):
-        ok_lo = v > lo if lo_open else v >= lo
-        ok_hi = v < hi if hi_open else v <= hi
+    def check(self, value: Any) -> str | None:
+        """Why ``value`` (already of :attr:`type`) is refused, or None."""
+        if self.choices is not None:
+            return None if value in self.choices else f"must be one of {', '.join(self.choices)}"
+        if self.bounds is None:
+            return None
+        lo, hi = self.bounds
+        ok_lo = value > lo if self.open in ("lo", "both") else value >= lo
+        ok_hi = value < hi if self.open in ("hi", "both") else value <= hi
         if ok_lo and ok_hi:
             return None
-        return f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-
-    return check
-
-
-def _one_of(*names):
-    return lambda v: None if v in names else f"must be one of {', '.join(names)}"
+        text = self.bounds_text()
+        return f"must be {text}" if hi == math.inf else f"must be in {text}"
 
 
-POLICIES = ("nbo", "greedy", "fixed", "centralized")
-LIFTED_FROM_SENSOR_PAIRS = 12  # solver.formulation auto: N M from which the NLP is lifted
-SEARCHES = ("exhaustive", "fast")
+def _number(value: float) -> str:
+    """A bound as the docs write it: integers in full up to 1e6, 2^64 - 1 by name."""
+    if value == 2**64 - 1:
+        return "2^64 - 1"
+    if float(value).is_integer() and abs(value) <= 1e6:
+        return str(int(value))
+    return f"{value:g}"
+
+
+def key(path: str, type_: type, default: Any, doc: str, **spec: Any) -> Any:
+    """A :class:`Scenario` field declared by its scenario key (:class:`Key`'s arguments)."""
+    k = Key(path, type_, default, doc, **spec)
+    value = k.to_field(default) if k.to_field else default
+    return field(default=value, metadata={"key": k})
+
+
+POLICIES = ("nbo", "greedy", "fixed", "centralized")  # nbo_casadi.policies.PLANNERS
+SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
+LIFTED_FROM_SENSOR_PAIRS = 12  # solver.formulation auto: N M from which the NLP is lifted
 # network.delay_steps up to which late observations are fused exactly (the tracker's buffer
 # holds L + 2 + d steps)
 MAX_DELAY_STEPS = 10
-
-SCHEMA: dict[str, tuple[type, Any, Check | None, str]] = {
-    "name": (str, "scenario", None, "label used in outputs"),
-    "description": (str, "", None, "free text"),
-    "seed": (int, 0, _within(0, 2**64 - 1), "seed of the run's numpy Generator, [0, 2^64)"),
-    "steps": (int, 40, _within(1, 1_000_000), "simulation steps, [1, 1e6]"),
-    "time_step": (float, 1.0, _within(1e-3, 100.0), "T [s], [1e-3, 100]"),
-    "gravity": (float, 9.81, _within(0.0, 100.0, lo_open=True), "g [m/s^2], (0, 100]"),
-    "policy": (str, "nbo", _one_of(*POLICIES), "planner: nbo | greedy | fixed | centralized"),
-    "n_uavs": (int, 0, _nonneg, "optional count; must equal len(uavs) when given (> 0)"),
-    "n_targets": (int, 0, _nonneg, "optional count; must equal len(targets) when given (> 0)"),
-    "planner.horizon": (int, 6, _within(1, 1000), "H [steps], [1, 1000] and the size caps"),
-    "planner.history": (
-        int,
-        1,
-        _within(0, 1000),
-        "L [steps]: how far back an observation may be sent, [0, 1000]",
-    ),
-    "planner.beta": (float, 1.0, _within(0.0, 1e9), "beta: weight of comm cost, [0, 1e9]"),
-    "planner.search": (str, "fast", _one_of(*SEARCHES), "comm-sequence search"),
-    "planner.max_solves": (
-        int,
-        2,
-        _within(1, 1000),
-        "NLPs the fast search solves per decision at most, [1, 1000]",
-    ),
-    "planner.ectg": (
-        str,
-        "team",
-        _one_of(*ECTG_MODES),
-        "cost-to-go after the horizon: team (every UAV's travel) | own (booked sensors) | none",
-    ),
-    "planner.ectg_weight": (
-        float,
-        0.1,
-        _within(0.0, 1e6),
-        "w: weight of the cost-to-go term, [0, 1e6] (0.1: docs/reproduction.md)",
-    ),
-    "planner.delay_aware": (
-        bool,
-        True,
-        None,
-        "book a message at its arrival step, (1 - p) of it (false: next step, all of it)",
-    ),
-    "planner.comm_budget": (
-        float,
-        0.0,
-        _within(0.0, 1e9),
-        "C: each agent's mean comm cost per step over the run, met by adapting its beta "
-        "(0 = off: fixed beta), [0, 1e9]",
-    ),
-    "planner.budget_gain": (
-        float,
-        0.5,
-        _within(0.0, 10.0, lo_open=True),
-        "eta: the budget's dual step in log beta per overspend of the step's allowance "
-        "(relative to C), (0, 10]",
-    ),
-    "planner.budget_beta_min": (
-        float,
-        0.01,
-        _within(0.0, 1e9, lo_open=True),
-        "least beta the budget may set, (0, 1e9]",
-    ),
-    "planner.budget_beta_max": (
-        float,
-        1.0e4,
-        _within(0.0, 1e9, lo_open=True),
-        "largest beta the budget may set, (0, 1e9], >= budget_beta_min",
-    ),
-    "uav.speed_min": (float, 10.0, _within(0.1, 1e3), "Vmin [m/s], [0.1, 1e3]"),
-    "uav.speed_max": (float, 30.0, _within(0.1, 1e3), "Vmax [m/s], [0.1, 1e3], > Vmin"),
-    "uav.accel_max": (float, 3.0, _within(0.0, 1e3, lo_open=True), "f_max [m/s^2], (0, 1e3]"),
-    "uav.bank_max_deg": (float, 45.0, _between_open(0.0, 90.0), "phi_max [deg], (0, 90)"),
-    "uav.altitude": (
-        float,
-        100.0,
-        _within(0.0, 1e5, lo_open=True),
-        "h [m], (0, 1e5]: keeps the slant range > 0",
-    ),
-    "uav.min_separation": (float, 0.0, _within(0.0, 1e4), "s [m], [0, 1e4]: least UAV distance"),
-    "metrics.ospa_order": (float, 2.0, _within(1.0, 100.0), "p of GOSPA and OSPA, [1, 100]"),
-    "metrics.ospa_cutoff": (
-        float,
-        100.0,
-        _within(0.0, 1e6, lo_open=True),
-        "c [m] of GOSPA and OSPA, (0, 1e6]",
-    ),
-    "sensor.range_std_frac": (float, 0.10, _within(1e-6, 10.0), "sigma_r / r, [1e-6, 10]"),
-    "sensor.bearing_std": (
-        float,
-        0.01 * math.pi,
-        _within(1e-6, math.pi),
-        "sigma_b [rad], [1e-6, pi]",
-    ),
-    "target_motion.process_noise": (
-        float,
-        0.05,
-        _within(0.0, 1e6),
-        "q_tilde [m^2/s^3], [0, 1e6]",
-    ),
-    "network.comm_range": (float, 1500.0, _within(0.0, 1e7, lo_open=True), "d_c [m], (0, 1e7]"),
-    "network.alpha": (float, 0.01, _within(0.0, 1e3), "alpha [1/m]: cost per metre, [0, 1e3]"),
-    "network.no_path_cost": (
-        float,
-        1.0e4,
-        _within(0.0, 1e9, lo_open=True),
-        "D when no path exists [m], (0, 1e9]",
-    ),
-    "network.delay_steps": (
-        int,
-        0,
-        _within(0, MAX_DELAY_STEPS),
-        f"d [steps]: a message sent at k is fused at k + 1 + d, [0, {MAX_DELAY_STEPS}] (the"
-        " tracker's buffer)",
-    ),
-    "network.loss_probability": (
-        float,
-        0.0,
-        _within(0.0, 1.0),
-        "p: each message is lost with this probability, independently, [0, 1]",
-    ),
-    "prior.position_var": (
-        float,
-        100.0,
-        _within(1e-6, 1e12),
-        "prior variance of x, y [m^2], [1e-6, 1e12]",
-    ),
-    "prior.velocity_var": (
-        float,
-        4.0,
-        _within(1e-6, 1e12),
-        "prior variance of vx, vy [m^2/s^2], [1e-6, 1e12]",
-    ),
-    "solver.max_iter": (int, 200, _within(1, 1_000_000), "IPOPT max_iter, [1, 1e6]"),
-    "solver.tol": (
-        float,
-        1.0e-5,
-        _within(0.0, 1.0, lo_open=True, hi_open=True),
-        "IPOPT tol, (0, 1)",
-    ),
-    "solver.acceptable_tol": (
-        float,
-        1.0e-4,
-        _within(0.0, 1.0, lo_open=True, hi_open=True),
-        "IPOPT acceptable_tol, (0, 1), >= tol",
-    ),
-    "solver.acceptable_iter": (
-        int,
-        2,
-        _within(0, 1_000_000),
-        "IPOPT acceptable_iter: stop after this many iterates within acceptable_tol in a row "
-        "(0: only at tol), [0, 1e6]",
-    ),
-    "solver.print_level": (int, 0, _within(0, 12), "IPOPT print_level, [0, 12]"),
-    "solver.hessian": (
-        str,
-        "exact",
-        _one_of("exact", "limited-memory"),
-        "IPOPT Hessian: exact (CasADi SX) or limited-memory (L-BFGS, pays for many targets)",
-    ),
-    "solver.formulation": (
-        str,
-        "auto",
-        _one_of("nested", "lifted", "auto"),
-        "NLP form: nested, lifted (covariances as variables), auto (lifted from N M >= 12)",
-    ),
-    "solver.warm_start": (
-        bool,
-        True,
-        None,
-        "start a comm candidate from a solved neighbour's primal-dual point (true | false)",
-    ),
-}
 COORDINATE_MAX = 1e6  # m: |x|, |y| of UAVs and targets
 SPEED_MAX = 1e3  # m/s: |vx|, |vy| of targets (UAV speeds: uav.speed_min/max)
-UAV_KEYS = {
-    "x": "p [m], |x| <= 1e6",
-    "y": "q [m], |y| <= 1e6",
-    "speed": "V [m/s], in [speed_min, speed_max]",
-    "heading_deg": "theta [deg, from +x], [-360, 360]",
-}
-TARGET_KEYS = {
-    "x": "[m], |x| <= 1e6",
-    "y": "[m], |y| <= 1e6",
-    "vx": "[m/s], |vx| <= 1e3",
-    "vy": "[m/s], |vy| <= 1e3",
-}
-STATE_CHECKS: dict[str, Check] = {
-    "x": _within(-COORDINATE_MAX, COORDINATE_MAX),
-    "y": _within(-COORDINATE_MAX, COORDINATE_MAX),
-    "heading_deg": _within(-360.0, 360.0),
-    "vx": _within(-SPEED_MAX, SPEED_MAX),
-    "vy": _within(-SPEED_MAX, SPEED_MAX),
-}
 MAX_EXHAUSTIVE_CANDIDATES = 1_000_000
 MAX_NLP_BYTES = 2 * 1024**3
-SECTIONS = sorted({k.split(".")[0] for k in SCHEMA if "." in k})
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A resolved, validated scenario (SI units, angles in radians)."""
+    """A resolved, validated scenario (SI units, angles in radians). Every field but the
+    UAV and target states is one scenario key (:func:`key`); the field names are the model's
+    symbols (``T``, ``q_tilde``), the keys the file's words (``time_step``)."""
 
-    name: str
-    description: str
-    seed: int
-    steps: int
-    T: float
-    g: float
-    policy: str
-    horizon: int
-    history: int
-    beta: float
-    search: str
-    v_min: float
-    v_max: float
-    f_max: float
-    phi_max: float
-    altitude: float
-    range_std_frac: float
-    bearing_std: float
-    q_tilde: float
-    comm_range: float
-    alpha: float
-    no_path_cost: float
-    prior_position_var: float
-    prior_velocity_var: float
-    uav_states: tuple[tuple[float, float, float, float], ...]  # (p, q, V, theta)
-    target_states: tuple[tuple[float, float, float, float], ...]  # (x, y, vx, vy)
-    solver: tuple[tuple[str, Any], ...] = ()
-    ectg: str = "none"
-    ectg_weight: float = 0.1
-    min_separation: float = 0.0  # s [m]: least distance of any two UAVs in a plan, 0 = off
-    delay_steps: int = 0  # d: a message sent at k is fused at k + 1 + d
-    loss_probability: float = 0.0  # p: each message lost independently
-    delay_aware: bool = True  # the planner books d and p (else: next step, in full)
-    max_solves: int = 2  # the fast search's NLP budget per decision
-    comm_budget: float = 0.0  # C: each agent's mean comm cost per step (0 = off)
-    budget_gain: float = 0.5  # eta of the budget's dual step (nbo_casadi.budget)
-    budget_beta_min: float = 0.01
-    budget_beta_max: float = 1.0e4
-    ospa_order: float = 2.0  # p of the GOSPA / OSPA metrics (nbo_casadi.metrics)
-    ospa_cutoff: float = 100.0  # c [m] of the GOSPA / OSPA metrics
+    name: str = key("name", str, "scenario", "label used in outputs")
+    description: str = key("description", str, "", "free text")
+    seed: int = key("seed", int, 0, "seed of the run's numpy Generator", bounds=(0, 2**64 - 1))
+    steps: int = key("steps", int, 40, "simulation steps", bounds=(1, 1_000_000))
+    T: float = key("time_step", float, 1.0, "T [s]: step length", bounds=(1e-3, 100.0), model=True)
+    g: float = key("gravity", float, 9.81, "g [m/s^2]", bounds=(0.0, 100.0), open="lo", model=True)
+    policy: str = key("policy", str, "nbo", "planner", choices=POLICIES)
+    declared_n_uavs: int = key(
+        "n_uavs", int, 0, "optional count; must equal len(uavs) when given (> 0)",
+        bounds=(0, math.inf),
+    )  # fmt: skip
+    declared_n_targets: int = key(
+        "n_targets", int, 0, "optional count; must equal len(targets) when given (> 0)",
+        bounds=(0, math.inf),
+    )  # fmt: skip
+    horizon: int = key(
+        "planner.horizon", int, 6, "H [steps]: plan length (and the size caps)", bounds=(1, 1000)
+    )
+    history: int = key(
+        "planner.history", int, 1, "L [steps]: how far back an observation may be sent",
+        bounds=(0, 1000),
+    )  # fmt: skip
+    beta: float = key("planner.beta", float, 1.0, "beta: weight of comm cost", bounds=(0.0, 1e9))
+    search: str = key("planner.search", str, "fast", "comm-sequence search", choices=SEARCHES)
+    max_solves: int = key(
+        "planner.max_solves", int, 2, "NLPs the fast search solves per decision at most",
+        bounds=(1, 1000),
+    )  # fmt: skip
+    ectg: str = key(
+        "planner.ectg", str, "team",
+        "cost-to-go after the horizon: team (every UAV's travel), own (booked sensors), none",
+        choices=ECTG_MODES, model=True,
+    )  # fmt: skip
+    ectg_weight: float = key(
+        "planner.ectg_weight", float, 0.1,
+        "w: weight of the cost-to-go term (0.1: docs/reproduction.md)",
+        bounds=(0.0, 1e6), model=True,
+    )  # fmt: skip
+    delay_aware: bool = key(
+        "planner.delay_aware", bool, True,
+        "book a message at its arrival step, (1 - p) of it (false: next step, all of it)",
+    )  # fmt: skip
+    comm_budget: float = key(
+        "planner.comm_budget", float, 0.0,
+        "C: each agent's mean comm cost per step over the run, met by adapting its beta "
+        "(0 = off: fixed beta)",
+        bounds=(0.0, 1e9),
+    )  # fmt: skip
+    budget_gain: float = key(
+        "planner.budget_gain", float, 0.5,
+        "eta: the budget's dual step in log beta per overspend of the step's allowance "
+        "(relative to C)",
+        bounds=(0.0, 10.0), open="lo",
+    )  # fmt: skip
+    budget_beta_min: float = key(
+        "planner.budget_beta_min", float, 0.01, "least beta the budget may set",
+        bounds=(0.0, 1e9), open="lo",
+    )  # fmt: skip
+    budget_beta_max: float = key(
+        "planner.budget_beta_max", float, 1.0e4,
+        "largest beta the budget may set, >= budget_beta_min", bounds=(0.0, 1e9), open="lo",
+    )  # fmt: skip
+    v_min: float = key("uav.speed_min", float, 10.0, "Vmin [m/s]", bounds=(0.1, 1e3), model=True)
+    v_max: float = key(
+        "uav.speed_max", float, 30.0, "Vmax [m/s], > Vmin", bounds=(0.1, 1e3), model=True
+    )
+    f_max: float = key(
+        "uav.accel_max", float, 3.0, "f_max [m/s^2]", bounds=(0.0, 1e3), open="lo", model=True
+    )
+    phi_max: float = key(
+        "uav.bank_max_deg", float, 45.0, "phi_max [deg] (the field: radians)",
+        bounds=(0.0, 90.0), open="both", model=True, to_field=math.radians,
+    )  # fmt: skip
+    altitude: float = key(
+        "uav.altitude", float, 100.0, "h [m]: keeps the slant range > 0",
+        bounds=(0.0, 1e5), open="lo", model=True,
+    )  # fmt: skip
+    min_separation: float = key(
+        "uav.min_separation", float, 0.0, "s [m]: least UAV distance (0 = off)",
+        bounds=(0.0, 1e4), model=True,
+    )  # fmt: skip
+    ospa_order: float = key(
+        "metrics.ospa_order", float, 2.0, "p of GOSPA and OSPA", bounds=(1.0, 100.0)
+    )
+    ospa_cutoff: float = key(
+        "metrics.ospa_cutoff", float, 100.0, "c [m] of GOSPA and OSPA",
+        bounds=(0.0, 1e6), open="lo",
+    )  # fmt: skip
+    range_std_frac: float = key(
+        "sensor.range_std_frac", float, 0.10, "sigma_r / r", bounds=(1e-6, 10.0), model=True
+    )
+    bearing_std: float = key(
+        "sensor.bearing_std", float, 0.01 * math.pi, "sigma_b [rad]",
+        bounds=(1e-6, math.pi), model=True,
+    )  # fmt: skip
+    q_tilde: float = key(
+        "target_motion.process_noise", float, 0.05, "q_tilde [m^2/s^3]",
+        bounds=(0.0, 1e6), model=True,
+    )  # fmt: skip
+    comm_range: float = key(
+        "network.comm_range", float, 1500.0, "d_c [m]", bounds=(0.0, 1e7), open="lo", model=True
+    )
+    alpha: float = key(
+        "network.alpha", float, 0.01, "alpha [1/m]: cost per metre", bounds=(0.0, 1e3),
+        model=True,
+    )  # fmt: skip
+    no_path_cost: float = key(
+        "network.no_path_cost", float, 1.0e4, "D when no path exists [m]",
+        bounds=(0.0, 1e9), open="lo", model=True,
+    )  # fmt: skip
+    delay_steps: int = key(
+        "network.delay_steps", int, 0,
+        "d [steps]: a message sent at k is fused at k + 1 + d (the tracker's buffer)",
+        bounds=(0, MAX_DELAY_STEPS),
+    )  # fmt: skip
+    loss_probability: float = key(
+        "network.loss_probability", float, 0.0,
+        "p: each message is lost with this probability, independently", bounds=(0.0, 1.0),
+    )  # fmt: skip
+    prior_position_var: float = key(
+        "prior.position_var", float, 100.0, "prior variance of x, y [m^2]",
+        bounds=(1e-6, 1e12),
+    )  # fmt: skip
+    prior_velocity_var: float = key(
+        "prior.velocity_var", float, 4.0, "prior variance of vx, vy [m^2/s^2]",
+        bounds=(1e-6, 1e12),
+    )  # fmt: skip
+    solver_max_iter: int = key(
+        "solver.max_iter", int, 200, "IPOPT max_iter", bounds=(1, 1_000_000), model=True
+    )
+    solver_tol: float = key(
+        "solver.tol", float, 1.0e-5, "IPOPT tol", bounds=(0.0, 1.0), open="both", model=True
+    )
+    solver_acceptable_tol: float = key(
+        "solver.acceptable_tol", float, 1.0e-4, "IPOPT acceptable_tol, >= tol",
+        bounds=(0.0, 1.0), open="both", model=True,
+    )  # fmt: skip
+    solver_acceptable_iter: int = key(
+        "solver.acceptable_iter", int, 2,
+        "IPOPT acceptable_iter: stop after this many iterates within acceptable_tol in a row "
+        "(0: only at tol)",
+        bounds=(0, 1_000_000), model=True,
+    )  # fmt: skip
+    solver_print_level: int = key(
+        "solver.print_level", int, 0, "IPOPT print_level", bounds=(0, 12), model=True
+    )
+    solver_hessian: str = key(
+        "solver.hessian", str, "exact",
+        "IPOPT Hessian: exact (CasADi SX) or limited-memory (L-BFGS, pays for many targets)",
+        choices=("exact", "limited-memory"), model=True,
+    )  # fmt: skip
+    solver_formulation: str = key(
+        "solver.formulation", str, "auto",
+        f"NLP form: nested, lifted (covariances as variables), auto (lifted from N M >= "
+        f"{LIFTED_FROM_SENSOR_PAIRS})",
+        choices=("nested", "lifted", "auto"), model=True,
+    )  # fmt: skip
+    solver_warm_start: bool = key(
+        "solver.warm_start", bool, True,
+        "start a comm candidate from a solved neighbour's primal-dual point", model=True,
+    )  # fmt: skip
+    uav_states: tuple[tuple[float, float, float, float], ...] = ()  # (p, q, V, theta)
+    target_states: tuple[tuple[float, float, float, float], ...] = ()  # (x, y, vx, vy)
     source: str = field(default="<memory>", compare=False)
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, hash=False, repr=False)
 
     @property
     def n_uavs(self) -> int:
         return len(self.uav_states)
+
+    @property
+    def n_targets(self) -> int:
+        return len(self.target_states)
+
+    @property
+    def solver(self) -> tuple[tuple[str, Any], ...]:
+        """The ``solver`` section as (name, value) pairs, in declaration order."""
+        return tuple(
+            (k.path.partition(".")[2], getattr(self, f)) for f, k in FIELDS.items()
+            if k.section == "solver"
+        )  # fmt: skip
 
     @property
     def booking_delay(self) -> int:
@@ -339,37 +323,85 @@ class Scenario:
         """The share of each message's update the planner books: 1 - p when delay-aware."""
         return 1.0 - self.loss_probability if self.delay_aware else 1.0
 
-    @property
-    def n_targets(self) -> int:
-        return len(self.target_states)
-
     def model_key(self) -> tuple:
-        """The fields an NLP build depends on (everything but run length, seed, states, beta)."""
+        """What an NLP build depends on: every key declared ``model=True``, and the network's
+        delay and loss as the plan books them (where messages are booked is structure; whether
+        the booked share is a parameter)."""
         return (
-            self.T,
-            self.g,
-            self.v_min,
-            self.v_max,
-            self.f_max,
-            self.phi_max,
-            self.altitude,
-            self.range_std_frac,
-            self.bearing_std,
-            self.q_tilde,
-            self.comm_range,
-            self.alpha,
-            self.no_path_cost,
-            self.solver,
-            self.ectg,
-            self.booking_delay,  # structure: where messages are booked
-            self.booked_share < 1.0,  # the NLP has the booked share as a parameter
-            self.ectg_weight,
-            self.min_separation,
+            *(getattr(self, f) for f, k in FIELDS.items() if k.model),
+            self.booking_delay,
+            self.booked_share < 1.0,
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as resolved (every key, defaults filled in), as a plain mapping."""
         return copy.deepcopy(dict(self.raw))
+
+
+# field name -> its key, in declaration order; path -> key
+FIELDS: dict[str, Key] = {
+    f.name: f.metadata["key"] for f in dataclasses.fields(Scenario) if "key" in f.metadata
+}
+KEYS: dict[str, Key] = {k.path: k for k in FIELDS.values()}
+SECTIONS = tuple(dict.fromkeys(k.section for k in KEYS.values() if k.section))
+
+
+@dataclass(frozen=True)
+class StateKey:
+    """One entry of a UAV's or target's start state: meaning with unit, and bounds."""
+
+    doc: str
+    bounds: tuple[float, float] | None = None
+
+    def bounds_text(self) -> str:
+        return "" if self.bounds is None else f"[{self.bounds[0]:g}, {self.bounds[1]:g}]"
+
+
+UAV_KEYS = {
+    "x": StateKey("p [m]", (-COORDINATE_MAX, COORDINATE_MAX)),
+    "y": StateKey("q [m]", (-COORDINATE_MAX, COORDINATE_MAX)),
+    "speed": StateKey("V [m/s], in [speed_min, speed_max]"),
+    "heading_deg": StateKey("theta [deg, from +x]", (-360.0, 360.0)),
+}
+TARGET_KEYS = {
+    "x": StateKey("[m]", (-COORDINATE_MAX, COORDINATE_MAX)),
+    "y": StateKey("[m]", (-COORDINATE_MAX, COORDINATE_MAX)),
+    "vx": StateKey("[m/s]", (-SPEED_MAX, SPEED_MAX)),
+    "vy": StateKey("[m/s]", (-SPEED_MAX, SPEED_MAX)),
+}
+
+
+def keys_markdown() -> str:
+    """The table of every scenario key (``docs/scenario_keys.md``), from the declarations."""
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    lines = [
+        "# Scenario keys",
+        "",
+        "Generated from the declarations in `nbo_casadi/scenario.py` by",
+        "`python -m nbo_casadi.scenario > docs/scenario_keys.md`; a test keeps it current.",
+        "A key `section.name` stands as `name:` under `section:` in the YAML file; `--set`",
+        "takes the dotted form. *NLP*: the value shapes the NLP build (a new value builds,",
+        "and compiles, a new NLP). The horizon, the history and the numbers of UAVs and",
+        "targets shape it too, as its structure; the network's delay and loss as the plan",
+        "books them (`planner.delay_aware`); the other keys are parameters or outside the plan.",
+        "",
+        "| key | type | default | admissible | NLP | meaning |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for k in KEYS.values():
+        default = repr(k.default) if k.type is str else yaml.safe_dump(k.default).split("\n")[0]
+        lines.append(
+            f"| `{k.path}` | {k.type.__name__} | `{default}` | {cell(k.bounds_text())} | "
+            f"{'yes' if k.model else ''} | {cell(k.doc)} |"
+        )
+    for name, entries in (("uavs", UAV_KEYS), ("targets", TARGET_KEYS)):
+        lines += ["", f"`{name}`: a non-empty list of mappings, each with every key below.", ""]
+        lines += ["| key | admissible | meaning |", "| --- | --- | --- |"]
+        lines += [f"| `{s}` | {e.bounds_text()} | {cell(e.doc)} |" for s, e in entries.items()]
+    return "\n".join(lines) + "\n"
 
 
 class YamlLoader(yaml.SafeLoader):
@@ -431,7 +463,7 @@ def _flatten(data: Mapping[str, Any], source: str) -> dict[str, Any]:
     return flat
 
 
-def _states(source: str, key: str, value: Any, keys: Mapping[str, str]) -> list[dict]:
+def _states(source: str, key: str, value: Any, keys: Mapping[str, StateKey]) -> list[dict]:
     if not isinstance(value, list) or not value:
         _fail(source, key, "must be a non-empty list of mappings")
     out = []
@@ -447,8 +479,9 @@ def _states(source: str, key: str, value: Any, keys: Mapping[str, str]) -> list[
             _fail(source, f"{where}.{missing[0]}", "is missing")
         state = {k: _coerce(source, f"{where}.{k}", item[k], float) for k in keys}
         for k, v in state.items():
-            if k in STATE_CHECKS and (msg := STATE_CHECKS[k](v)):
-                _fail(source, f"{where}.{k}", f"{msg}, got {v!r}")
+            bounds = keys[k].bounds
+            if bounds is not None and not bounds[0] <= v <= bounds[1]:
+                _fail(source, f"{where}.{k}", f"must be in {keys[k].bounds_text()}, got {v!r}")
         out.append(state)
     return out
 
@@ -526,13 +559,13 @@ def parse_scenario(
             flat[key] = value
     resolved: dict[str, Any] = {}
     for key in flat:
-        if key not in SCHEMA and key not in ("uavs", "targets"):
-            near = [k for k in SCHEMA if k.split(".")[-1] == key.split(".")[-1]]
+        if key not in KEYS and key not in ("uavs", "targets"):
+            near = [k for k in KEYS if k.split(".")[-1] == key.split(".")[-1]]
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             _fail(source, key, f"is not a known key{hint}")
-    for key, (typ, default, check, _doc) in SCHEMA.items():
-        value = _coerce(source, key, flat[key], typ) if key in flat else default
-        if check is not None and (msg := check(value)):
+    for key, spec in KEYS.items():
+        value = _coerce(source, key, flat[key], spec.type) if key in flat else spec.default
+        if msg := spec.check(value):
             _fail(source, key, f"{msg}, got {value!r}")
         resolved[key] = value
     for key in ("uavs", "targets"):
@@ -593,50 +626,16 @@ def parse_scenario(
         (raw.setdefault(section, {}) if section else raw)[sub or key] = value
     raw["n_uavs"], raw["n_targets"] = len(uavs), len(targets)
     raw["uavs"], raw["targets"] = uavs, targets
-    r = resolved
+    fields = {f: resolved[k.path] for f, k in FIELDS.items()}
+    for f, k in FIELDS.items():
+        if k.to_field is not None:
+            fields[f] = k.to_field(fields[f])
     return Scenario(
-        name=r["name"],
-        description=r["description"],
-        seed=r["seed"],
-        steps=r["steps"],
-        T=r["time_step"],
-        g=r["gravity"],
-        policy=r["policy"],
-        horizon=r["planner.horizon"],
-        history=r["planner.history"],
-        beta=r["planner.beta"],
-        search=r["planner.search"],
-        v_min=v_min,
-        v_max=v_max,
-        f_max=r["uav.accel_max"],
-        phi_max=math.radians(r["uav.bank_max_deg"]),
-        altitude=r["uav.altitude"],
-        range_std_frac=r["sensor.range_std_frac"],
-        bearing_std=r["sensor.bearing_std"],
-        q_tilde=r["target_motion.process_noise"],
-        comm_range=r["network.comm_range"],
-        alpha=r["network.alpha"],
-        no_path_cost=r["network.no_path_cost"],
-        prior_position_var=r["prior.position_var"],
-        prior_velocity_var=r["prior.velocity_var"],
+        **fields,
         uav_states=tuple(
             (u["x"], u["y"], u["speed"], math.radians(u["heading_deg"])) for u in uavs
         ),
         target_states=tuple((t["x"], t["y"], t["vx"], t["vy"]) for t in targets),
-        solver=tuple((k.split(".")[1], r[k]) for k in SCHEMA if k.startswith("solver.")),
-        ectg=r["planner.ectg"],
-        ectg_weight=r["planner.ectg_weight"],
-        min_separation=r["uav.min_separation"],
-        delay_steps=r["network.delay_steps"],
-        loss_probability=r["network.loss_probability"],
-        delay_aware=r["planner.delay_aware"],
-        max_solves=r["planner.max_solves"],
-        comm_budget=r["planner.comm_budget"],
-        budget_gain=r["planner.budget_gain"],
-        budget_beta_min=r["planner.budget_beta_min"],
-        budget_beta_max=r["planner.budget_beta_max"],
-        ospa_order=r["metrics.ospa_order"],
-        ospa_cutoff=r["metrics.ospa_cutoff"],
         source=source,
         raw=raw,
     )
@@ -686,17 +685,24 @@ def replace(scenario: Scenario, **overrides: Any) -> Scenario:
 
 
 __all__ = [
-    "Scenario",
-    "ScenarioError",
-    "load_scenario",
-    "parse_scenario",
-    "replace",
-    "SCHEMA",
-    "POLICIES",
-    "SEARCHES",
     "ECTG_MODES",
+    "KEYS",
     "MAX_EXHAUSTIVE_CANDIDATES",
     "MAX_NLP_BYTES",
+    "POLICIES",
+    "SEARCHES",
+    "Key",
+    "Scenario",
+    "ScenarioError",
     "exhaustive_candidates",
+    "key",
+    "keys_markdown",
+    "load_scenario",
+    "parse_scenario",
     "problem_size",
+    "replace",
 ]
+
+
+if __name__ == "__main__":
+    print(keys_markdown(), end="")

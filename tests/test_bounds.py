@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 
 import pytest
@@ -95,19 +96,37 @@ def test_impossible_values_exit_2_naming_the_key(tmp_path, capsys, changes, key)
     assert not (tmp_path / "o" / "results.json").exists()
 
 
-def test_every_bound_is_stated_in_the_schema_doc():
-    """Every numeric key has a range check and its doc states it ("[lo, hi]", "(lo, hi]")."""
-    import re
+def test_every_numeric_key_is_bounded_and_refused_outside():
+    """Every numeric key has bounds, and a value just past each finite end (or at an open
+    end) is refused naming the key and its admissible range."""
+    from nbo_casadi.scenario import KEYS, TARGET_KEYS, UAV_KEYS
 
-    from nbo_casadi.scenario import SCHEMA, TARGET_KEYS, UAV_KEYS
-
-    interval = re.compile(r"[\[(][^\[\]()]*,[^\[\]()]*[\])]")
-    for key, (typ, _default, check, doc) in SCHEMA.items():
-        if typ in (int, float) and key not in ("n_uavs", "n_targets"):
-            assert check is not None, key
-            assert interval.search(doc), f"{key}: the doc does not state the bound: {doc}"
-    for doc in (*UAV_KEYS.values(), *TARGET_KEYS.values()):
-        assert interval.search(doc) or "<=" in doc, doc
+    base = yaml.safe_load((SCENARIOS / "two_uav.yaml").read_text())
+    for path, k in KEYS.items():
+        if k.type not in (int, float):
+            continue
+        assert k.bounds is not None, path
+        lo, hi = k.bounds
+        outside = []
+        if math.isfinite(lo):
+            outside.append(
+                lo
+                if k.open in ("lo", "both")
+                else lo - (1 if k.type is int else 1e-9 * max(1, abs(lo)))
+            )
+        if math.isfinite(hi):
+            outside.append(
+                hi
+                if k.open in ("hi", "both")
+                else hi + (1 if k.type is int else 1e-9 * max(1, abs(hi)))
+            )
+        for value in outside:
+            with pytest.raises(ScenarioError, match=re.escape(f"'{path}' must be")) as err:
+                parse_scenario(base, "b.yaml", {path: value})
+            assert k.bounds_text() in str(err.value), (path, str(err.value))
+    for entries in (UAV_KEYS, TARGET_KEYS):
+        for name, entry in entries.items():
+            assert entry.bounds is not None or name == "speed", name
 
 
 @pytest.fixture

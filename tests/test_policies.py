@@ -9,7 +9,7 @@ import pytest
 
 from nbo_casadi.nbo import CommParams
 from nbo_casadi.policies import (
-    POLICIES,
+    PLANNERS,
     closest_in_range,
     fixed_sequence,
     make_planner,
@@ -41,8 +41,14 @@ def three(three_uav):
     return parse_scenario(data, "three-in-a-row", {"steps": 3, **TINY})
 
 
-def test_every_policy_is_registered():
-    assert set(POLICIES) == {"nbo", "greedy", "fixed", "centralized"}
+def test_every_policy_name_has_a_planner_and_every_search_a_function():
+    """The names are declared once, as the scenario keys' choices; the registries follow."""
+    from nbo_casadi import scenario
+    from nbo_casadi.search import SEARCHES
+
+    assert tuple(PLANNERS) == scenario.POLICIES == ("nbo", "greedy", "fixed", "centralized")
+    assert tuple(SEARCHES) == scenario.SEARCHES
+    assert scenario.KEYS["policy"].choices == scenario.POLICIES
 
 
 # ----- greedy ----------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nbo_casadi.scenario import SCHEMA, ScenarioError, parse_scenario, replace
+from nbo_casadi.scenario import KEYS, ScenarioError, parse_scenario, replace
 
 from .conftest import SCENARIOS
 
@@ -21,12 +21,12 @@ def test_resolved_values_and_units(two_uav):
     assert two_uav.uav_states[0][3] == pytest.approx(math.pi / 2)  # heading_deg 90 -> north
     assert two_uav.bearing_std == pytest.approx(0.01 * math.pi)
     d = two_uav.to_dict()
-    assert set(d["planner"]) == {k.split(".")[1] for k in SCHEMA if k.startswith("planner.")}
+    assert set(d["planner"]) == {k.split(".")[1] for k in KEYS if k.startswith("planner.")}
 
 
 def test_defaults_fill_missing_keys():
     sc = parse_scenario({"uavs": BASE["uavs"], "targets": BASE["targets"]})
-    assert sc.horizon == SCHEMA["planner.horizon"][1] == 6
+    assert sc.horizon == KEYS["planner.horizon"].default == 6
     assert sc.comm_range == 1500.0
 
 
@@ -45,7 +45,7 @@ junk = st.recursive(
     max_leaves=6,
 )
 paths = st.sampled_from(
-    [k.split(".") for k in SCHEMA]
+    [k.split(".") for k in KEYS]
     + [["uavs"], ["targets"], ["uavs", 0], ["targets", 0, "vx"], ["planner"], ["new_key"]]
 )
 
@@ -111,3 +111,68 @@ def test_numbers_with_an_exponent_are_numbers_in_files_and_set(tmp_path):
         "1e",
         "abc",
     ]
+
+
+def test_the_key_table_in_the_docs_is_the_declarations():
+    """docs/scenario_keys.md is generated from the declarations: regenerate it with
+    ``python -m nbo_casadi.scenario > docs/scenario_keys.md`` when a key changes."""
+    from nbo_casadi.scenario import keys_markdown
+
+    from .conftest import ROOT
+
+    assert (ROOT / "docs" / "scenario_keys.md").read_text() == keys_markdown()
+    for path in KEYS:
+        assert f"| `{path}` |" in keys_markdown()
+
+
+def _other_value(k, now):
+    """An admissible value of key ``k`` other than ``now``."""
+    if k.choices is not None:
+        return next(c for c in k.choices if c != now)
+    if k.type is bool:
+        return not now
+    if k.type is str:
+        return now + "x"
+    lo, hi = k.bounds
+    value = now + 1 if k.type is int else (now * 1.25 if now else 0.5)
+    return value if value < hi else (now + lo) / 2
+
+
+BOOKED = {"network.delay_steps", "network.loss_probability", "planner.delay_aware"}
+
+
+@pytest.mark.parametrize("path", [p for p in KEYS if p not in BOOKED])
+def test_a_key_changes_the_model_key_exactly_when_declared_to(path):
+    """model_key() holds the keys declared ``model=True`` and no other; every key reaches
+    its field (the resolved file holds the new value)."""
+    base = parse_scenario(BASE, "b.yaml", {"uav.min_separation": 0.0})
+    k = KEYS[path]
+    section, _, sub = path.rpartition(".")
+    value = _other_value(k, (base.to_dict()[section] if section else base.to_dict())[sub])
+    if path == "uav.min_separation":
+        value = 25.0
+    if path in ("n_uavs", "n_targets"):
+        value = 2  # the count that is listed (the file declares it already)
+    changed = parse_scenario(BASE, "b.yaml", {"uav.min_separation": 0.0, path: value})
+    assert (changed.to_dict()[section] if section else changed.to_dict())[sub] == value
+    assert (changed.model_key() != base.model_key()) == k.model, path
+    assert changed != base or path in ("n_uavs", "n_targets")
+
+
+def test_the_booked_network_keys_reach_the_model_key_through_the_booking():
+    base = parse_scenario(BASE, "b.yaml")
+    late = replace(base, **{"network.delay_steps": 2})
+    lossy = replace(base, **{"network.loss_probability": 0.2})
+    assert late.model_key() != base.model_key() != lossy.model_key()
+    unaware = {"planner.delay_aware": False}
+    assert replace(late, **unaware).model_key() == replace(lossy, **unaware).model_key()
+    assert replace(base, **unaware).model_key() == base.model_key()
+
+
+def test_degrees_in_the_file_are_radians_in_the_fields():
+    sc = parse_scenario(BASE, "b.yaml", {"uav.bank_max_deg": 30.0})
+    assert sc.phi_max == pytest.approx(math.radians(30.0))
+    assert sc.to_dict()["uav"]["bank_max_deg"] == 30.0
+    assert dict(sc.solver) == {
+        k.partition(".")[2]: KEYS[k].default for k in KEYS if k.startswith("solver.")
+    }

@@ -39,10 +39,9 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("NBO_COMPILE", "0")
 
 from nbo_casadi.backup import recoverable  # noqa: E402
-from nbo_casadi.scenario import load_scenario, parse_scenario  # noqa: E402
+from nbo_casadi.scenario import POLICIES, load_scenario, parse_scenario  # noqa: E402
 from nbo_casadi.simulation import SimulationError, run  # noqa: E402
 
-POLICIES = ("nbo", "greedy", "fixed", "centralized")
 CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
 ECTGS = ("none", "team", "own")
