@@ -51,7 +51,8 @@ class Key:
     its default in the file's units, its meaning (``doc``, with the unit) and its bounds:
     ``bounds = (lo, hi)`` with ``open`` naming the strict ends ("lo", "hi", "both"), or
     ``choices``. ``model``: the value shapes the NLP build (it is in the model key).
-    ``to_field``: the conversion from the file's units to the field's (degrees to radians)."""
+    ``to_field``: the conversion from the file's units to the field's (degrees to radians).
+    A ``tuple`` key is a plane vector ``[x, y]``, each component within the bounds."""
 
     path: str
     type: type
@@ -86,6 +87,11 @@ class Key:
             return None if value in self.choices else f"must be one of {', '.join(self.choices)}"
         if self.bounds is None:
             return None
+        if self.type is tuple:
+            return next(filter(None, (self.check_number(v) for v in value)), None)
+        return self.check_number(value)
+
+    def check_number(self, value: float) -> str | None:
         lo, hi = self.bounds
         ok_lo = value > lo if self.open in ("lo", "both") else value >= lo
         ok_hi = value < hi if self.open in ("hi", "both") else value <= hi
@@ -172,6 +178,10 @@ class Scenario:
         "planner.delay_aware", bool, True,
         "book a message at its arrival step, (1 - p) of it (false: next step, all of it)",
     )  # fmt: skip
+    wind_aware: bool = key(
+        "planner.wind_aware", bool, True,
+        "plan in the air mass of the mean wind (false: as if the air were calm)",
+    )  # fmt: skip
     comm_budget: float = key(
         "planner.comm_budget", float, 0.0,
         "C: each agent's mean comm cost per step over the run, met by adapting its beta "
@@ -210,6 +220,16 @@ class Scenario:
     min_separation: float = key(
         "uav.min_separation", float, 0.0, "s [m]: least UAV distance (0 = off)",
         bounds=(0.0, 1e4), model=True,
+    )  # fmt: skip
+    bank_time_constant: float = key(
+        "uav.bank_time_constant", float, 0.0,
+        "tau_phi [s]: first-order lag of the flown bank behind the commanded (0 = none)",
+        bounds=(0.0, 10.0),
+    )  # fmt: skip
+    speed_time_constant: float = key(
+        "uav.speed_time_constant", float, 0.0,
+        "tau_V [s]: first-order lag of the flown airspeed behind the commanded (0 = none)",
+        bounds=(0.0, 100.0),
     )  # fmt: skip
     ospa_order: float = key(
         "metrics.ospa_order", float, 2.0, "p of GOSPA and OSPA", bounds=(1.0, 100.0)
@@ -256,6 +276,21 @@ class Scenario:
     prior_velocity_var: float = key(
         "prior.velocity_var", float, 4.0, "prior variance of vx, vy [m^2/s^2]",
         bounds=(1e-6, 1e12),
+    )  # fmt: skip
+    wind: tuple[float, float] = key(
+        "wind.velocity", tuple, (0.0, 0.0),
+        "[wx, wy] [m/s]: the mean wind; ground velocity = air velocity + wind",
+        bounds=(-100.0, 100.0), to_field=tuple,
+    )  # fmt: skip
+    gust_std: float = key(
+        "wind.gust_std", float, 0.0,
+        "sigma_g [m/s]: std of each UAV's gust velocity per axis (0 = no gusts)",
+        bounds=(0.0, 20.0),
+    )  # fmt: skip
+    gust_time: float = key(
+        "wind.gust_time", float, 10.0,
+        "tau_g [s]: correlation time of the first-order Gauss-Markov gust",
+        bounds=(0.0, 1e4), open="lo",
     )  # fmt: skip
     solver_max_iter: int = key(
         "solver.max_iter", int, 200, "IPOPT max_iter", bounds=(1, 1_000_000), model=True
@@ -392,9 +427,14 @@ def keys_markdown() -> str:
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for k in KEYS.values():
-        default = repr(k.default) if k.type is str else yaml.safe_dump(k.default).split("\n")[0]
+        if k.type is str:
+            default = repr(k.default)
+        elif k.type is tuple:
+            default = str(list(k.default))
+        else:
+            default = yaml.safe_dump(k.default).split("\n")[0]
         lines.append(
-            f"| `{k.path}` | {k.type.__name__} | `{default}` | {cell(k.bounds_text())} | "
+            f"| `{k.path}` | {'[float, float]' if k.type is tuple else k.type.__name__} | `{default}` | {cell(k.bounds_text())} | "
             f"{'yes' if k.model else ''} | {cell(k.doc)} |"
         )
     for name, entries in (("uavs", UAV_KEYS), ("targets", TARGET_KEYS)):
@@ -443,6 +483,10 @@ def _coerce(source: str, key: str, value: Any, typ: type) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             _fail(source, key, f"must be an integer, got {value!r}")
         return value
+    if typ is tuple:  # a plane vector [x, y]
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            _fail(source, key, f"must be a list of two numbers [x, y], got {value!r}")
+        return [_coerce(source, f"{key}[{n}]", v, float) for n, v in enumerate(value)]
     if not isinstance(value, typ):
         _fail(source, key, f"must be a {typ.__name__}, got {value!r}")
     return value
@@ -623,6 +667,7 @@ def parse_scenario(
     raw: dict[str, Any] = {}
     for key, value in resolved.items():
         section, _, sub = key.rpartition(".")
+        value = list(value) if isinstance(value, tuple) else value
         (raw.setdefault(section, {}) if section else raw)[sub or key] = value
     raw["n_uavs"], raw["n_targets"] = len(uavs), len(targets)
     raw["uavs"], raw["targets"] = uavs, targets

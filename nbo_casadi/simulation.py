@@ -6,13 +6,16 @@
     4. with a minimum separation, every agent keeps or withdraws its proposal by the
        backup-circle protocol (:mod:`nbo_casadi.backup`);
     5. every agent applies only its own control and sends its own chosen message;
-    6. UAVs and targets move to k+1.
+    6. UAVs and targets move to k+1: the UAVs as they fly (:func:`nbo_casadi.kinematics.
+       flown_step`: in the wind and gusts of :mod:`nbo_casadi.wind`, with the autopilot's
+       lags), the targets by their motion model.
 
 Agents share nothing but messages: each :class:`Agent` owns its tracker, its observations
 and its planner memory; the only way tracking data crosses agents is :func:`deliver`. What
 every agent knows of every UAV is in :class:`World`: the states and, with a minimum
 separation, the committed backup sides and this step's proposals (the free safety
-broadcast).
+broadcast). A wind-aware planner reads its view in the air mass of the mean wind
+(:func:`nbo_casadi.wind.air_view`), and the backup protocol runs in the same axes.
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import backup
+from . import backup, wind
 from .budget import CommBudget
-from .kinematics import uav_step_clipped
+from .kinematics import flown_step
 from .metrics import location_error, nearest_uav_distance, summarize, track_metrics
 from .network import comm_graph, shortest_path
 from .parallel import plan_views
@@ -81,6 +84,11 @@ class World:
     uav_positions: deque  # (N, 2) arrays of the last L steps before now
     # the committed backup sides (N,), +1 left, -1 right; None with no minimum separation
     backup_sides: np.ndarray | None = None
+    # each UAV's gust velocity (N, 2) [m/s]; None without gusts
+    gusts: np.ndarray | None = None
+    # the autopilot: flown bank (N,) [rad] and speed reference (N,) [m/s]; None without lags
+    banks: np.ndarray | None = None
+    speed_refs: np.ndarray | None = None
 
 
 def prior_covariance(scenario: Scenario) -> np.ndarray:
@@ -284,6 +292,11 @@ def start(
     world = World(np.array(s.uav_states, float), truth, deque(maxlen=max(s.history, 1)))
     if s.min_separation > 0 and s.n_uavs > 1:
         world.backup_sides = backup.initial_sides(world.uav_states, s)
+    if s.gust_std > 0:  # drawn only then: without gusts the run's draws are as before
+        world.gusts = wind.gust_start(s.n_uavs, s.gust_std, rng)
+    if s.bank_time_constant > 0 or s.speed_time_constant > 0:  # wings level, holding V0
+        world.banks = np.zeros(s.n_uavs)
+        world.speed_refs = world.uav_states[:, 2].copy()
     agents = [
         Agent(
             i,
@@ -341,9 +354,49 @@ def sense_and_track(state: RunState) -> list[Observation]:
     return observations
 
 
+def in_air_mass(scenario: Scenario) -> bool:
+    """Whether the planners and the backup protocol work in the air mass of the mean wind."""
+    return scenario.wind_aware and any(scenario.wind)
+
+
 def views(state: RunState) -> list[AgentView]:
-    """Step 3's inputs: each agent's own view (built from its own tracker only)."""
-    return [agent_view(a, state.step, state.world, state.scenario.history) for a in state.agents]
+    """Step 3's inputs: each agent's own view (built from its own tracker only), in the air
+    mass when the planner knows the mean wind."""
+    s = state.scenario
+    out = [agent_view(a, state.step, state.world, s.history) for a in state.agents]
+    if in_air_mass(s):
+        out = [wind.air_view(v, s.wind, s.T) for v in out]
+    return out
+
+
+def drift(scenario: Scenario, world: World) -> np.ndarray | None:
+    """(N, 2) ground drift of each UAV over the step: mean wind plus its gust (None: calm)."""
+    if world.gusts is not None:
+        return np.asarray(scenario.wind, float) + world.gusts
+    if any(scenario.wind):
+        return np.tile(np.asarray(scenario.wind, float), (len(world.uav_states), 1))
+    return None
+
+
+def fly(scenario: Scenario, world: World, controls: list[np.ndarray]) -> np.ndarray:
+    """Step 6 for the UAVs: every UAV's next state as it flies its command (and the
+    autopilot's flown banks and speed references, in place)."""
+    drifts = drift(scenario, world)
+    lags = world.banks is not None
+    out = []
+    for i, control in enumerate(controls):
+        nxt, bank, ref = flown_step(
+            world.uav_states[i],
+            control,
+            scenario,
+            None if drifts is None else drifts[i],
+            world.banks[i] if lags else 0.0,
+            world.speed_refs[i] if lags else None,
+        )
+        if lags:
+            world.banks[i], world.speed_refs[i] = bank, ref
+        out.append(nxt)
+    return np.array(out)
 
 
 def act(state: RunState, decisions: list[Decision]) -> dict:
@@ -416,12 +469,12 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         "target_uav_distance": nearest_uav_distance(world.target_states, world.uav_states),
         "min_uav_distance": min_pair_distance(positions),
     }
-    next_states = np.array(
-        [
-            uav_step_clipped(world.uav_states[i], d.control, s.T, s.g, s.v_min, s.v_max)
-            for i, d in enumerate(decisions)
-        ]
-    )
+    if world.gusts is not None:
+        record["gusts"] = world.gusts.tolist()
+    if world.banks is not None:  # flown at k, before this step's command
+        record["flown_banks"] = world.banks.tolist()
+        record["speed_refs"] = world.speed_refs.tolist()
+    next_states = fly(s, world, [d.control for d in decisions])
     # the least distance during the step to k+1; a step closer than the separation, at k or
     # on the way, is marked (never silent)
     along = min_pair_distance(positions, next_states[:, 0:2])
@@ -439,6 +492,8 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     world.target_states = np.array(
         [target_step(chi, state.F, state.Q, state.rng) for chi in world.target_states]
     )
+    if world.gusts is not None:
+        world.gusts = wind.gust_step(world.gusts, s.gust_std, s.gust_time, s.T, state.rng)
     state.step += 1
     return record
 
@@ -462,16 +517,28 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
         backup.Proposal(i, d.control, d.side, d.backup is not None, d.backup)
         for i, d in enumerate(decisions)
     ]
+    states = world.uav_states
+    if in_air_mass(s):  # the axes the planners proposed in
+        states = states.copy()
+        states[:, 0:2] -= wind.air_offset(s.wind, state.step, s.T)
     for i, d in enumerate(decisions):
         control, side, t, why = backup.accepted(
-            i, proposals, world.uav_states, world.backup_sides, s, state.step
+            i, proposals, states, world.backup_sides, s, state.step
         )
         d.control, d.side, d.blend, d.backup = control, side, t, why
 
 
 def plan_all(state: RunState) -> list[Decision]:
-    """Step 3: every agent plans from its own view (in processes with NBO_WORKERS > 1)."""
-    return plan_views(state.planner, views(state), state.scenario)
+    """Step 3: every agent plans from its own view (in processes with NBO_WORKERS > 1). A
+    plan made in the air mass is logged in ground axes (its node j at step k + 1 + j)."""
+    s = state.scenario
+    decisions = plan_views(state.planner, views(state), s)
+    if in_air_mass(s):
+        for d in decisions:
+            if d.planned_path is not None:
+                nodes = np.arange(1, len(d.planned_path) + 1)[:, None]
+                d.planned_path = d.planned_path + np.asarray(s.wind) * (state.step + nodes) * s.T
+    return decisions
 
 
 def advance(state: RunState) -> dict:

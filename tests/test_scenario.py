@@ -133,6 +133,8 @@ def _other_value(k, now):
         return not now
     if k.type is str:
         return now + "x"
+    if k.type is tuple:
+        return [v + 1.0 for v in now]
     lo, hi = k.bounds
     value = now + 1 if k.type is int else (now * 1.25 if now else 0.5)
     return value if value < hi else (now + lo) / 2
