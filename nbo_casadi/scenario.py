@@ -433,8 +433,9 @@ def keys_markdown() -> str:
             default = str(list(k.default))
         else:
             default = yaml.safe_dump(k.default).split("\n")[0]
+        typ = "[float, float]" if k.type is tuple else k.type.__name__
         lines.append(
-            f"| `{k.path}` | {'[float, float]' if k.type is tuple else k.type.__name__} | `{default}` | {cell(k.bounds_text())} | "
+            f"| `{k.path}` | {typ} | `{default}` | {cell(k.bounds_text())} | "
             f"{'yes' if k.model else ''} | {cell(k.doc)} |"
         )
     for name, entries in (("uavs", UAV_KEYS), ("targets", TARGET_KEYS)):
