@@ -120,6 +120,7 @@ def key(path: str, type_: type, default: Any, doc: str, **spec: Any) -> Any:
 POLICIES = ("nbo", "greedy", "fixed", "centralized")  # nbo_casadi.policies.PLANNERS
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
+GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
 LIFTED_FROM_SENSOR_PAIRS = 12  # solver.formulation auto: N M from which the NLP is lifted
 # network.delay_steps up to which late observations are fused exactly (the tracker's buffer
 # holds L + 2 + d steps)
@@ -291,6 +292,17 @@ class Scenario:
         "wind.gust_time", float, 10.0,
         "tau_g [s]: correlation time of the first-order Gauss-Markov gust",
         bounds=(0.0, 1e4), open="lo",
+    )  # fmt: skip
+    gust_model: str = key(
+        "wind.gust_model", str, "gauss-markov",
+        "gauss-markov (wind.gust_std, wind.gust_time) | toward-nearest: every step each UAV's "
+        "gust is wind.gust_bound toward its nearest other UAV (the worst case of the bound)",
+        choices=GUST_MODELS,
+    )  # fmt: skip
+    gust_bound: float = key(
+        "wind.gust_bound", float, 0.0,
+        "b [m/s]: the largest gust speed the separation is kept for (0 = calm air only)",
+        bounds=(0.0, 20.0),
     )  # fmt: skip
     solver_max_iter: int = key(
         "solver.max_iter", int, 200, "IPOPT max_iter", bounds=(1, 1_000_000), model=True

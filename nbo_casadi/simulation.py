@@ -371,6 +371,9 @@ def views(state: RunState) -> list[AgentView]:
 
 def drift(scenario: Scenario, world: World) -> np.ndarray | None:
     """(N, 2) ground drift of each UAV over the step: mean wind plus its gust (None: calm)."""
+    if scenario.gust_model == "toward-nearest" and scenario.gust_bound > 0:
+        gusts = wind.toward_nearest(world.uav_states[:, 0:2], scenario.gust_bound)
+        return np.asarray(scenario.wind, float) + gusts
     if world.gusts is not None:
         return np.asarray(scenario.wind, float) + world.gusts
     if any(scenario.wind):
@@ -378,10 +381,12 @@ def drift(scenario: Scenario, world: World) -> np.ndarray | None:
     return None
 
 
-def fly(scenario: Scenario, world: World, controls: list[np.ndarray]) -> np.ndarray:
-    """Step 6 for the UAVs: every UAV's next state as it flies its command (and the
-    autopilot's flown banks and speed references, in place)."""
-    drifts = drift(scenario, world)
+def fly(
+    scenario: Scenario, world: World, controls: list[np.ndarray], drifts: np.ndarray | None
+) -> np.ndarray:
+    """Step 6 for the UAVs: every UAV's next state as it flies its command with its ground
+    ``drifts`` (:func:`drift`), and the autopilot's flown banks and speed references (in
+    place)."""
     lags = world.banks is not None
     out = []
     for i, control in enumerate(controls):
@@ -469,12 +474,13 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         "target_uav_distance": nearest_uav_distance(world.target_states, world.uav_states),
         "min_uav_distance": min_pair_distance(positions),
     }
-    if world.gusts is not None:
-        record["gusts"] = world.gusts.tolist()
+    drifts = drift(s, world)
+    if drifts is not None and (world.gusts is not None or s.gust_model == "toward-nearest"):
+        record["gusts"] = (drifts - np.asarray(s.wind, float)).tolist()
     if world.banks is not None:  # flown at k, before this step's command
         record["flown_banks"] = world.banks.tolist()
         record["speed_refs"] = world.speed_refs.tolist()
-    next_states = fly(s, world, [d.control for d in decisions])
+    next_states = fly(s, world, [d.control for d in decisions], drifts)
     # the least distance during the step to k+1; a step closer than the separation, at k or
     # on the way, is marked (never silent)
     along = min_pair_distance(positions, next_states[:, 0:2])

@@ -8,6 +8,10 @@ turbulence model, sampled exactly at the step T:
     u_{k+1} = a u_k + sigma sqrt(1 - a^2) n_k,   a = exp(-T / tau),   n_k ~ N(0, I)
     u_0 ~ N(0, sigma^2 I)   (stationary: E u_k = 0, E u_k u_{k+j}^T = sigma^2 a^|j| I)
 
+The bound's worst case (``wind.gust_model: toward-nearest``, for stress tests): every step
+each UAV's gust is ``b`` (``wind.gust_bound``) toward its nearest other UAV
+(:func:`toward_nearest`).
+
 The air mass. Seen from axes that drift with the mean wind, a position x at step k is
 ``x - w k T`` and a velocity v is ``v - w``: there the UAVs fly in calm air, the targets move
 at ``v - w``, and every relative position (measurement geometry, link lengths, UAV
@@ -38,6 +42,22 @@ def gust_step(
     """u_{k+1} = a u_k + sigma sqrt(1 - a^2) n_k for every UAV and axis."""
     a = gust_coefficient(T, tau)
     return a * u + sigma * math.sqrt(1.0 - a * a) * rng.normal(0.0, 1.0, u.shape)
+
+
+def toward_nearest(positions: np.ndarray, bound: float) -> np.ndarray:
+    """(N, 2) gusts of speed ``bound``, each toward the nearest other UAV (the lowest index
+    among equals; none for one UAV or a UAV on top of its nearest)."""
+    positions = np.asarray(positions, float)
+    out = np.zeros_like(positions)
+    for i, p in enumerate(positions):
+        others = [j for j in range(len(positions)) if j != i]
+        if not others:
+            continue
+        gaps = [np.linalg.norm(positions[j] - p) for j in others]
+        n = int(np.argmin(gaps))
+        if gaps[n] > 0:
+            out[i] = bound * (positions[others[n]] - p) / gaps[n]
+    return out
 
 
 def air_offset(wind, step: int, T: float) -> np.ndarray:
