@@ -115,11 +115,18 @@ def test_same_beta_pairs_error_and_comm_by_beta_and_run():
 def test_objective_target_fails_only_when_an_objective_is_below_beyond_2_sem_at_beta_1():
     """The decision's target reads the same-beta rows at the scene's default beta (1 in
     scenarios/two_uav.yaml): -3 +- 1 beats the shipped objective, -1 +- 1 does not, and a
-    row at another beta is not read."""
+    row at another beta is not read, beside a beta-1 row or alone."""
+
+    def panel_rows(scene, rows):
+        """A panel whose objective X has a same-beta row per (beta, difference, sem)."""
+        diffs = [
+            {"beta": b, "error": d, "error_sem": e, "comm": 0.0, "comm_sem": 0.0}
+            for b, d, e in rows
+        ]
+        return {"scene": scene, "steps": 40, "same_beta": {"X": diffs}}
 
     def panel(diff, sem, beta=1.0):
-        row = {"beta": beta, "error": diff, "error_sem": sem, "comm": 0.0, "comm_sem": 0.0}
-        return {"scene": "two_uav", "steps": 40, "same_beta": {"X": [row]}}
+        return panel_rows("two_uav", [(beta, diff, sem)])
 
     def status(*panels):
         return objective_target({"panels": list(panels)})
@@ -130,4 +137,16 @@ def test_objective_target_fails_only_when_an_objective_is_below_beyond_2_sem_at_
     assert failed["by_objective"]["shipped"]["numbers"]["beaten_on"] == [
         "two_uav 40 steps, beta 1: X"
     ]
-    assert status(panel(-3.0, 1.0, beta=50.0))["status"] == "FAIL"  # no row at beta 1: no evidence
+    # a row at beta 50 beside the one at beta 1 is not read: -3 +- 1 there would fail the
+    # target, the beta-1 row's -1 +- 1 passes it, and the panel's lowest is the beta-1 row's
+    both = status(panel_rows("two_uav", [(50.0, -3.0, 1.0), (1.0, -1.0, 1.0)]))
+    assert both["status"] == "PASS"
+    numbers = both["by_objective"]["shipped"]["numbers"]
+    assert numbers["beaten_on"] == []
+    lowest = numbers["lowest_other_by_panel"]["two_uav 40 steps, beta 1"]
+    assert lowest == {"lowest_other": "X", "difference": -1.0, "sem": 1.0}
+    # and the other way round: beta 50's +1 +- 1 does not hide beta 1's -3 +- 1
+    assert status(panel_rows("two_uav", [(50.0, 1.0, 1.0), (1.0, -3.0, 1.0)]))["status"] == "FAIL"
+    # a panel with no row at beta 1 is no evidence, whatever its difference at beta 50
+    for diff in (-3.0, 0.0, 3.0):
+        assert status(panel(diff, 1.0, beta=50.0))["status"] == "FAIL"
