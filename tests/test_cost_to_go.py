@@ -4,7 +4,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from nbo_casadi.cost_to_go import DISTANCE_EPS, predicted_trace_sum, travel_ectg, travel_steps
+from nbo_casadi.cost_to_go import (
+    DISTANCE_EPS,
+    SOFTMIN_POWER,
+    predicted_trace_sum,
+    travel_ectg,
+    travel_steps,
+)
 from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import exhaustive_search
@@ -95,11 +101,24 @@ def test_none_gives_exactly_the_truncated_objective(two_uav):
         np.testing.assert_array_equal(t_plain.trace, t_ectg.trace)
         assert plain.objective(x, p) == t_plain.trace.sum() + t_plain.comm.sum()
         assert float(plain.objective_fn(x, p)) == pytest.approx(plain.objective(x, p), rel=1e-14)
-    assert "sq(" in str(ectg.nlp["f"]) or ectg.nlp["f"].n_dep() > 0
     # the ECTG adds work to the objective's graph; none adds nothing
     f_plain = ca.Function("f", [plain.nlp["x"], plain.nlp["p"]], [plain.nlp["f"]])
     f_ectg = ca.Function("f", [ectg.nlp["x"], ectg.nlp["p"]], [ectg.nlp["f"]])
     assert f_plain.n_instructions() < f_ectg.n_instructions()
+    # the soft minimum's outer power -1/k and the weight w are constants of the ECTG's
+    # objective graph only: the NLP that IPOPT solves carries the cost-to-go, Eq. 6's does not
+    ectg_constants = {-1.0 / SOFTMIN_POWER, two_uav.ectg_weight}
+    assert ectg_constants <= _constants(f_ectg)
+    assert not ectg_constants & _constants(f_plain)
+
+
+def _constants(f: ca.Function) -> set[float]:
+    """The numeric constants of an SX function's instruction list."""
+    return {
+        f.instruction_constant(k)
+        for k in range(f.n_instructions())
+        if f.instruction_id(k) == ca.OP_CONST
+    }
 
 
 def test_ectg_turns_a_far_uav_towards_a_poorly_tracked_target(two_uav):
