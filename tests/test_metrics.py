@@ -44,6 +44,52 @@ def test_hand_computed_values():
     assert gospa(x, x) == 0.0
 
 
+def _brute_force(x, y, p, c):
+    """(GOSPA, OSPA) by the definitions, the assignment by enumeration: every injective map
+    of the smaller set into the larger, the least sum of the cut-off distances' p-th powers."""
+    x, y = np.asarray(x, float).reshape(-1, 2), np.asarray(y, float).reshape(-1, 2)
+    if len(x) > len(y):
+        x, y = y, x
+    m, n = len(x), len(y)
+    if n == 0:
+        return 0.0, 0.0
+    best = min(
+        sum(min(math.dist(x[i], y[j]), c) ** p for i, j in enumerate(pick))
+        for pick in itertools.permutations(range(n), m)
+    )
+    return (best + c**p / 2 * (n - m)) ** (1 / p), ((best + c**p * (n - m)) / n) ** (1 / p)
+
+
+def test_gospa_and_ospa_against_brute_force_over_assignments():
+    """Small point sets, both cardinality orders, cut-offs that bind on some pairs and not on
+    others, p = 1, 2, 3: both metrics equal the definition with the assignment enumerated."""
+    rng = np.random.default_rng(11)
+    for p, c in [(1.0, 12.0), (2.0, 12.0), (2.0, 100.0), (3.0, 8.0)]:
+        for m, n in [(1, 1), (2, 2), (3, 3), (4, 4), (2, 4), (4, 2), (1, 3), (0, 2), (5, 5)]:
+            for _ in range(5):
+                x, y = rng.uniform(0, 20, (m, 2)), rng.uniform(0, 20, (n, 2))
+                want_g, want_o = _brute_force(x, y, p, c)
+                assert gospa(x, y, p, c) == pytest.approx(want_g, rel=1e-12, abs=1e-12)
+                assert ospa(x, y, p, c) == pytest.approx(want_o, rel=1e-12, abs=1e-12)
+
+
+def test_ospa_at_p_2_assigns_by_the_squared_distances():
+    """x_0 = y_0, |x_0 - y_1| = |x_1 - y_0| = 5, |x_1 - y_1| = 9.5: pairing x_0-y_0, x_1-y_1
+    has the smaller sum of distances (9.5 < 10), the crossed pairing the smaller sum of
+    squares (50 < 90.25). OSPA at p = 2 is the crossed pairing's sqrt(50 / 2) = 5; at p = 1
+    the straight one's 9.5 / 2."""
+    cos_t = 1 - 9.5**2 / 50  # |x_1 - y_1|^2 = 50 - 50 cos t for x_1 = 5 (cos t, sin t)
+    x = [[0.0, 0.0], [5 * cos_t, 5 * math.sqrt(1 - cos_t**2)]]
+    y = [[0.0, 0.0], [5.0, 0.0]]
+    assert math.dist(x[1], y[1]) == pytest.approx(9.5, rel=1e-12)
+    assert ospa(x, y, p=2, c=100) == pytest.approx(5.0, rel=1e-12)
+    assert ospa(x, y, p=1, c=100) == pytest.approx(4.75, rel=1e-12)
+    assert gospa(x, y, p=2, c=100) == pytest.approx(math.sqrt(50.0), rel=1e-12)
+    assert (ospa(x, y, 2, 100), gospa(x, y, 2, 100)) == pytest.approx(
+        _brute_force(x, y, 2, 100)[::-1]
+    )
+
+
 def test_against_stone_soup():
     ospametric = pytest.importorskip("stonesoup.metricgenerator.ospametric")
     from stonesoup.measures import Euclidean
