@@ -110,12 +110,14 @@ def test_against_stone_soup():
             assert gospa(x, y, p, c) == pytest.approx(want, rel=1e-12)
             want = ref_o.compute_OSPA_distance(states(x), states(y)).value
             # Stone Soup's OSPA assigns by the sum of cut-off distances, then sums their p-th
-            # powers; the definition (ours) assigns by the sum of p-th powers. Equal at p = 1,
-            # and ours is never larger.
+            # powers; the definition (ours) assigns by the sum of p-th powers. Equal at p = 1;
+            # at p > 1 ours is the enumerated assignment's and never larger.
             if p == 1:
                 assert ospa(x, y, p, c) == pytest.approx(want, rel=1e-12)
             else:
-                assert ospa(x, y, p, c) <= want * (1 + 1e-12)
+                exact = _brute_force(x, y, p, c)[1]
+                assert ospa(x, y, p, c) == pytest.approx(exact, rel=1e-12)
+                assert exact <= want * (1 + 1e-12)
 
 
 def test_a_run_logs_them_per_step_and_averages_them(tiny):
