@@ -250,9 +250,24 @@ def test_a_proposal_that_cannot_be_certified_becomes_the_backup(two_uav):
     nxt = uav_step_clipped(states[1], right, sc.T, sc.g, sc.v_min, sc.v_max)
     other = backup.backup_disk(states[0], 1, sc)
     best = max(backup.disk_margin(backup.backup_disk(nxt, s_, sc), other, S) for s_ in (1, -1))
-    assert best == pytest.approx(-9.47, abs=0.01)
+    # by hand: a full-bank step at V turns by D(V) = g T tan(45 deg) / V, and its circle has
+    # radius r(V) = V T / (2 sin(D / 2)); a centre sits r sin(D / 2) = V T / 2 ahead of the
+    # UAV and r cos(D / 2) to its side. UAV 0 (origin, north, 20 m/s, left): c0 =
+    # (-r(20) cos(D(20) / 2), 10). UAV 1 after the step: (70, 0) heading pi - D(30); to the
+    # right (psi = pi/2 - D(30)/2): c = (70 + 15, r(30) cos(D(30) / 2)); to the left (psi =
+    # 3 pi/2 - 3 D(30)/2): c = (70 - r(30) sin(3 D(30) / 2), -r(30) cos(3 D(30) / 2)).
+    assert sc.T == 1.0 and sc.phi_max == pytest.approx(math.pi / 4, rel=1e-15)
+    turn = {v: sc.g / v for v in (20.0, 30.0)}
+    r = {v: v / (2 * math.sin(turn[v] / 2)) for v in (20.0, 30.0)}
+    c0 = (-r[20.0] * math.cos(turn[20.0] / 2), 10.0)
+    to_right = (85.0, r[30.0] * math.cos(turn[30.0] / 2))
+    to_left = (70 - r[30.0] * math.sin(1.5 * turn[30.0]), -r[30.0] * math.cos(1.5 * turn[30.0]))
+    by_hand = max(math.dist(c, c0) - r[20.0] - r[30.0] - S for c in (to_right, to_left))
+    assert by_hand == math.dist(to_right, c0) - r[20.0] - r[30.0] - S  # the right disk's
+    assert by_hand == pytest.approx(-9.47, abs=0.005)
+    assert best == pytest.approx(by_hand, abs=1e-9)
     prop = backup.propose(1, right, states, sides, sc)
-    assert prop.backup and prop.side == 1 and "9.47 m short" in prop.reason
+    assert prop.backup and prop.side == 1 and f"{-by_hand:.3g} m short" in prop.reason
     np.testing.assert_array_equal(prop.control, backup.backup_control(1, sc))
     # turning left instead keeps a certified disk: proposed as it is
     assert not backup.propose(1, -right, states, sides, sc).backup
