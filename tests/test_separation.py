@@ -49,15 +49,64 @@ def one_target(x=0.0, y=0.0):
     return [{"x": x, "y": y, "vx": 0.0, "vy": 0.0}]
 
 
+def chord_least_distances(steps, T):
+    """Per logged step, (least pair distance at the step, least along the step), recomputed
+    from the logged UAV states alone. Under explicit Euler a UAV at (p, q, V, theta) flies
+    the straight chord to (p, q) + V T (cos theta, sin theta) whatever its control; the
+    relative position of a pair is then r(t) = r0 + t d, t in [0, 1], and |r(t)|^2 =
+    |r0|^2 + 2 t r0.d + t^2 |d|^2 is least at t* = -r0.d / |d|^2 if that lies inside (0, 1),
+    else at an end. Each chord's end is checked against the next step's logged position."""
+    out = []
+    for k, step in enumerate(steps):
+        uavs = step["uavs"]
+        start = [(u[0], u[1]) for u in uavs]
+        end = [(x + v * T * math.cos(th), y + v * T * math.sin(th)) for x, y, v, th in uavs]
+        if k + 1 < len(steps):
+            for e, u in zip(end, steps[k + 1]["uavs"], strict=True):
+                assert math.dist(e, u[0:2]) < 1e-9, (k, e, u)
+        at = along = math.inf
+        for a in range(len(uavs)):
+            for b in range(a + 1, len(uavs)):
+                r0 = (start[a][0] - start[b][0], start[a][1] - start[b][1])
+                r1 = (end[a][0] - end[b][0], end[a][1] - end[b][1])
+                d = (r1[0] - r0[0], r1[1] - r0[1])
+                q0 = r0[0] ** 2 + r0[1] ** 2
+                q1 = r0[0] * d[0] + r0[1] * d[1]
+                q2 = d[0] ** 2 + d[1] ** 2
+                least = min(q0, q0 + 2 * q1 + q2)  # the ends, t = 0 and t = 1
+                if q2 > 0 and 0 < -q1 / q2 < 1:
+                    least = min(least, q0 - q1 * q1 / q2)  # the vertex, q(t*)
+                at = min(at, math.sqrt(q0))
+                along = min(along, math.sqrt(max(least, 0.0)))
+        out.append((at, along))
+    return out
+
+
+def assert_figures_agree(result):
+    """The simulator's least distances (per step and the run's) are the chords' recomputed
+    ones. Returns the recomputed (at, along) per step."""
+    least = chord_least_distances(result.steps, result.scenario.T)
+    for step, (at, along) in zip(result.steps, least, strict=True):
+        assert step["min_uav_distance"] == pytest.approx(at, abs=1e-9), step["step"]
+        assert step["min_uav_distance_to_next"] == pytest.approx(along, abs=1e-9), step["step"]
+        s = result.scenario.min_separation
+        assert step["separation_violated"] == (s > 0 and along < s - TOL), step["step"]
+    assert result.metrics["min_uav_distance"] == pytest.approx(min(a for a, _ in least), abs=1e-9)
+    assert result.metrics["min_uav_distance_between_steps"] == pytest.approx(
+        min(b for _, b in least), abs=1e-9
+    )
+    return least
+
+
 def assert_kept(result, s=S):
-    """Every simulated step and the straight flight between steps keep at least s, every
-    pair stays certified, and every plan flown keeps its rows."""
-    for step in result.steps:
-        assert step["min_uav_distance"] >= s - TOL, step["step"]
-        assert step["min_uav_distance_to_next"] >= s - TOL, step["step"]
+    """Every simulated step and the straight flight between steps keep at least s (recomputed
+    from the logged states, and as the simulator reports it), every pair stays certified,
+    and every plan flown keeps its rows."""
+    least = assert_figures_agree(result)
+    for step, (at, along) in zip(result.steps, least, strict=True):
+        assert at >= s - TOL and along >= s - TOL, step["step"]
         assert not step["separation_violated"] and step["uncertified_pairs"] == []
     assert result.metrics["separation_violations"] == 0
-    assert result.metrics["min_uav_distance_between_steps"] >= s - TOL
 
 
 # ----- off: exactly today's NLP -----------------------------------------------------------------
@@ -287,26 +336,37 @@ STRESS_SLICE = 12  # scenes of tools/stress_separation.py: each kind three times
 
 
 @pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
-def test_the_stress_slice_keeps_the_separation_for_every_policy(policy):
+def test_the_stress_slice_keeps_the_separation_for_every_policy(policy, monkeypatch):
     """Head-on at 180 / 150 / 120 degrees, overtaking, converging and random starts, every
     beta and objective in turn: no step of a recoverable start comes closer than s."""
     tool = _stress_tool()
     scenes = tool.stress_scenes(STRESS_SLICE, seed=0, max_uavs=4)
     kinds = {name.split("_", 1)[1].rstrip("0123456789_") for name, _ in scenes}
     assert kinds == {"head_on", "overtake", "converge", "random"}
+    results = []  # each scene's run, as the tool ran it
+
+    def recorded(sc):
+        results.append(run(sc))
+        return results[-1]
+
+    monkeypatch.setattr(tool, "run", recorded)
     rows = [tool.run_scene((name, spec, policy, 8, 3)) for name, spec in scenes]
+    assert len(results) == len(rows)
     assert sum(r["recoverable"] for r in rows) >= 10
-    for r in rows:
+    for r, result in zip(rows, results, strict=True):
         assert r["error"] is None, r
+        least = min(along for _, along in assert_figures_agree(result))
+        assert r["min_distance"] == pytest.approx(least, abs=1e-9), r
         if r["recoverable"]:
             assert r["violations"] == 0 and r["uncertified_steps"] == 0, r
-            assert r["min_distance"] >= S - TOL, r
+            assert least >= S - TOL, r
     assert min(r["min_distance"] for r in rows) < 3 * S  # and the scenes do bring them close
 
 
 def test_head_on_keeps_the_separation_in_every_step(two_uav):
     off = run(scene(two_uav, 0.0, HEAD_ON, one_target()))
-    assert off.metrics["min_uav_distance_between_steps"] < 5.0  # without it they all but collide
+    least = assert_figures_agree(off)
+    assert min(along for _, along in least) < 5.0  # without it they all but collide
     for policy in ("nbo", "greedy"):
         on = run(scene(two_uav, S, HEAD_ON, one_target(), policy=policy))
         assert_kept(on)
@@ -342,15 +402,16 @@ def test_a_start_closer_than_the_separation_is_logged_and_left(two_uav):
     steps = result.steps
     assert len(steps) == 10 and result.error is None
     # node 0 and node 1 follow from the start: both steps are marked, and the pair logged
-    assert steps[0]["min_uav_distance"] == pytest.approx(10.0)
+    least = assert_figures_agree(result)
+    assert least[0][0] == pytest.approx(10.0, abs=1e-12)  # 10 m apart at the start
     assert steps[0]["separation_violated"] and steps[0]["uncertified_pairs"] == [[0, 1]]
     assert result.metrics["separation_violations"] >= 1
     assert result.metrics["min_uav_distance"] == pytest.approx(10.0)
     # ... within LEAVE steps the UAVs are s apart, and within CERTIFY the pair is certified
     # and stays so: from then on the guarantee holds
     LEAVE, CERTIFY = 5, 5
-    for step in steps[LEAVE:]:
-        assert step["min_uav_distance"] >= S - TOL and not step["separation_violated"]
+    for step, (at, along) in zip(steps[LEAVE:], least[LEAVE:], strict=True):
+        assert at >= S - TOL and along >= S - TOL and not step["separation_violated"]
     for step in steps[CERTIFY:]:
         assert step["uncertified_pairs"] == []
 
