@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime
 import itertools
 import math
+import os
 
 import numpy as np
 import pytest
@@ -90,8 +91,22 @@ def test_ospa_at_p_2_assigns_by_the_squared_distances():
     )
 
 
+def _stone_soup_ospametric():
+    """Stone Soup's OSPA module. Without Stone Soup the comparison skips; with
+    NBO_REQUIRE_STONESOUP=1 (.ci/run sets it: the test extra installs Stone Soup) it fails
+    instead, so a CI log can only say "passed" when the comparison ran."""
+    try:
+        from stonesoup.metricgenerator import ospametric
+    except ImportError as exc:
+        why = f"Stone Soup cannot be imported ({exc})"
+        if os.environ.get("NBO_REQUIRE_STONESOUP") == "1":
+            pytest.fail(f"{why}, but NBO_REQUIRE_STONESOUP=1 says it is installed")
+        pytest.skip(f"{why}; pip install -e '.[test]' installs it")
+    return ospametric
+
+
 def test_against_stone_soup():
-    ospametric = pytest.importorskip("stonesoup.metricgenerator.ospametric")
+    ospametric = _stone_soup_ospametric()
     from stonesoup.measures import Euclidean
     from stonesoup.types.state import State
 
