@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from nbo_casadi.cli import EXIT_BAD_INPUT, EXIT_OK, solve_main
-from nbo_casadi.results import TIMING_SECTION
+from nbo_casadi.results import TIMING_SECTION, OutputLock
 
 from .conftest import SCENARIOS
 
@@ -137,17 +137,26 @@ def test_nbo_solve_killed_mid_run_leaves_the_previous_results_whole(tmp_path):
     before = (out / "results.json").read_bytes()
     steps_log = out / ".steps.jsonl"  # the streamed log of a run in progress
     assert not steps_log.exists()
+    lock = out / OutputLock.NAME
+
+    def started(moment, pid):
+        """The sign that the child is at ``moment``: starting, the folder's lock file names
+        it (it holds the folder it writes into); mid-run, its first steps are on disk."""
+        if moment == "mid-run":
+            return steps_log.exists() and steps_log.stat().st_size > 0
+        try:
+            return json.loads(lock.read_text())["pid"] == pid
+        except (OSError, ValueError, KeyError):
+            return False
+
     for moment in ("starting", "mid-run"):
         proc = subprocess.Popen([sys.executable, "-c", SOLVE, *args, "--steps", "300"])
-        if moment == "starting":
-            time.sleep(0.5)
-        else:
-            deadline = time.time() + 120
-            while time.time() < deadline and not (
-                steps_log.exists() and steps_log.stat().st_size > 0
-            ):
-                time.sleep(0.02)
-            assert proc.poll() is None, "the run ended before it was killed"
+        deadline = time.monotonic() + 120  # generous: a bound on a hang, not a timing check
+        while not started(moment, proc.pid):
+            assert proc.poll() is None, f"the run ended before it was killed {moment}"
+            assert time.monotonic() < deadline, f"no sign of the run {moment} in 120 s"
+            time.sleep(0.02)
+        assert proc.poll() is None, "the run ended before it was killed"
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         assert (out / "results.json").read_bytes() == before, moment
