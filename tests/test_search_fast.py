@@ -253,24 +253,60 @@ def test_warm_start_rule_is_the_relative_rise_of_the_objective(scene, beta, n_me
     assert want == near
 
 
-def test_warm_start_rule_leaves_the_decisions_unchanged(scene, monkeypatch):
-    """The rule only picks where IPOPT starts: a short run at beta 50 makes the same
-    decisions (sequences, controls to 1e-6) as one that warm-starts every candidate."""
+@pytest.mark.parametrize(
+    "search_kind, beta, steps, refusals",
+    [("fast", 50.0, 4, False), ("exhaustive", 100.0, 2, True)],
+)
+def test_warm_start_rule_leaves_the_decisions_unchanged(
+    scene, monkeypatch, search_kind, beta, steps, refusals
+):
+    """The rule only picks where IPOPT starts: a short run makes the same decisions
+    (sequences, controls to 1e-6) as one that warm-starts every candidate and one that
+    warm-starts none. Every candidate the rule refuses is solved cold (no warm start handed
+    to the solve), every one it admits warm. The fast search's candidates are neighbours of
+    its seed: at beta 50 the rule admits each. Exhaustive at beta 100 enumerates every
+    sequence after the first solved (silent) one, and the rule refuses those whose many
+    messages raise J by more than 8 %."""
     from nbo_casadi import search
+    from nbo_casadi.nbo import NBOProblem
     from nbo_casadi.simulation import run
 
-    fast = replace(scene, steps=4, **{"planner.search": "fast", "planner.beta": 50.0})
+    sc = replace(scene, steps=steps, **{"planner.search": search_kind, "planner.beta": beta})
+    rule, solve = search.warm_start_applies, NBOProblem.solve
+    pending, solves = [], []  # the rule's verdict on the next solve; (verdict, cold) per solve
 
-    def key(result):
-        return [[(d["sequence"], d["control"]) for d in s["decisions"]] for s in result.steps]
+    def recorded_rule(*args):
+        pending.append(bool(rule(*args)))
+        return pending[-1]
 
-    ruled = key(run(fast))
-    monkeypatch.setattr(search, "WARM_START_MAX_RISE", np.inf)
-    always = key(run(fast))
-    assert [[s for s, _ in step] for step in ruled] == [[s for s, _ in step] for step in always]
-    for a, b in zip(ruled, always, strict=True):
-        for (_, ca_), (_, cb) in zip(a, b, strict=True):
-            assert np.allclose(ca_, cb, atol=1e-6)
+    def recorded_solve(self, p, x0, warm=None):
+        solves.append((pending.pop() if pending else None, warm is None))
+        return solve(self, p, x0, warm)
+
+    monkeypatch.setattr(search, "warm_start_applies", recorded_rule)
+    monkeypatch.setattr(NBOProblem, "solve", recorded_solve)
+
+    def decisions(max_rise):
+        """The run's (sequence, control) per decision, and its judged solves."""
+        monkeypatch.setattr(search, "WARM_START_MAX_RISE", max_rise)
+        solves.clear()
+        result = run(sc)
+        judged = [(verdict, cold) for verdict, cold in solves if verdict is not None]
+        assert judged and all(cold == (not verdict) for verdict, cold in judged)
+        keys = [[(d["sequence"], d["control"]) for d in s["decisions"]] for s in result.steps]
+        return keys, judged
+
+    ruled, judged = decisions(search.WARM_START_MAX_RISE)
+    n_refused = sum(not verdict for verdict, _ in judged)
+    assert (n_refused > 0) == refusals, n_refused  # and the refused ones started cold
+    for max_rise, warm in ((np.inf, True), (-np.inf, False)):
+        other, other_judged = decisions(max_rise)
+        assert len(other_judged) == len(judged)  # the same candidates, judged alike
+        assert all(verdict == warm for verdict, _ in other_judged)
+        assert [[s for s, _ in step] for step in ruled] == [[s for s, _ in step] for step in other]
+        for a, b in zip(ruled, other, strict=True):
+            for (_, ca_), (_, cb) in zip(a, b, strict=True):
+                assert np.allclose(ca_, cb, atol=1e-6)
 
 
 @pytest.mark.parametrize("budget", [1, 2, 3])
