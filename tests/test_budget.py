@@ -1,6 +1,6 @@
 """The comm budget: the dual step's account identities and allowances, beta's bounds, each
 agent's beta moved by its own cost alone, a short run pulled to its budget, and the budget
-off changing nothing."""
+off giving the numbers of the model before the budget existed."""
 
 from __future__ import annotations
 
@@ -136,7 +136,27 @@ def test_a_budget_pulls_the_mean_comm_down_to_it(free_run, budget_run):
     assert result.metrics["avg_comm_cost"] < 0.45 * free_run.metrics["avg_comm_cost"]
 
 
-def test_budget_off_logs_nothing_new(free_run):
-    sc = load_scenario(SCENARIOS / "two_uav.yaml", SHORT)
-    assert replace(sc, **{"planner.comm_budget": 0.0}) == sc
-    assert all("comm_budget" not in s for s in free_run.steps)
+# two_uav as shipped (25 m separation), 16 steps, H = 3, L = 0, beta 50, exhaustive search
+# from the plan (solver.warm_start false), uncompiled, seed 1: recorded with the model before
+# the budget existed (the commit before planner.comm_budget was added); talks at 7 steps of 16
+PRE_BUDGET = {**SHORT, "planner.beta": 50.0, "planner.search": "exhaustive"}
+PRE_BUDGET |= {"solver.warm_start": False}
+PRE_BUDGET_TALKS = (0, 2, 3, 5, 6, 7, 10)  # both agents send their newest observation then
+PRE_BUDGET_METRICS = {"avg_location_error": 41.52693525637137, "avg_comm_cost": 1.5283430174886448}
+
+
+def test_budget_off_gives_the_results_of_the_model_before_it_had_one(free_run):
+    """The default (no budget) against the numbers of the model before the budget existed:
+    the same messages, the same error and comm cost; and nothing new in the log."""
+    sc = load_scenario(SCENARIOS / "two_uav.yaml", PRE_BUDGET)
+    assert sc.comm_budget == 0.0 and replace(sc, **{"planner.comm_budget": 0.0}) == sc
+    result = run(sc)
+    messages = [
+        (s["step"], m["sender"], m["receiver"], m["observation_step"])
+        for s in result.steps
+        for m in s["messages"]
+    ]
+    assert messages == [(k, a, 1 - a, k) for k in PRE_BUDGET_TALKS for a in (0, 1)]
+    for key, value in PRE_BUDGET_METRICS.items():
+        assert result.metrics[key] == pytest.approx(value, rel=1e-6)
+    assert all("comm_budget" not in s for r in (result, free_run) for s in r.steps)
