@@ -3,10 +3,13 @@ CLI's validation, a run and its plots, a study, and the examples that use them."
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -69,14 +72,8 @@ def test_study_from_a_scenario_built_in_python(tmp_path):
     assert [r["avg_location_error"] for r in again] == [r["avg_location_error"] for r in rows]
 
 
-@pytest.mark.parametrize(
-    "script,args,made",
-    [
-        ("custom_scene.py", ["--steps", "2"], ["nbo/report.png", "greedy/results.json"]),
-        ("small_study.py", ["--runs", "2", "--steps", "2"], ["paired_location_error.png"]),
-    ],
-)
-def test_the_examples_run(tmp_path, script, args, made):
+def _run_example(tmp_path, script, *args):
+    """The example's printed lines (exit code 0 asserted)."""
     env = {**os.environ, "NBO_COMPILE": "0"}
     proc = subprocess.run(
         [sys.executable, str(ROOT / "examples" / script), *args, "--out", str(tmp_path)],
@@ -86,5 +83,79 @@ def test_the_examples_run(tmp_path, script, args, made):
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
-    for name in made:
-        assert (tmp_path / name).exists(), name
+    return proc.stdout.splitlines()
+
+
+def test_the_custom_scene_example_prints_the_metrics_it_saves(tmp_path):
+    """Its table has a row per policy with the four metrics it names, each the saved run's
+    to the printed 3 decimals; the saved runs agree with their own logs (the error and comm
+    cost recomputed from each step's tracks and messages, GOSPA within its bound by the
+    error, the least distance between steps below the least at the steps), and greedy,
+    which never talks, prints a zero comm cost."""
+    lines = _run_example(tmp_path, "custom_scene.py", "--steps", "2")
+    header, *rows, wrote = lines
+    keys = header.split()[1:]
+    assert header.split()[0] == "policy"
+    assert keys == [
+        "avg_location_error",
+        "avg_gospa",
+        "avg_comm_cost",
+        "min_uav_distance_between_steps",
+    ]
+    assert wrote == f"wrote {tmp_path}/nbo and {tmp_path}/greedy"
+    printed = {row.split()[0]: [float(v) for v in row.split()[1:]] for row in rows}
+    assert list(printed) == ["nbo", "greedy"]
+    for policy, numbers in printed.items():
+        assert (tmp_path / policy / "report.png").stat().st_size > 10_000
+        data = json.loads((tmp_path / policy / "results.json").read_text())
+        m, steps = data["metrics"], data["steps"]
+        assert data["policy"] == policy and m["steps"] == len(steps) == 2
+        for key, value in zip(keys, numbers, strict=True):
+            assert math.isfinite(value) and value == pytest.approx(m[key], abs=5e-4), key
+        errors, comms, least_at = [], [], []
+        for step in steps:
+            truth = np.array(step["targets"])[:, 0:2]
+            means = np.array([t["means"] for t in step["tracks"]])[:, :, 0:2]
+            errors.append(np.mean(np.sum((means - truth) ** 2, axis=-1)))
+            comms.append(sum(msg["path_cost"] for msg in step["messages"]))
+            uavs = np.array(step["uavs"])[:, 0:2]
+            least_at.append(min(math.dist(a, b) for i, a in enumerate(uavs) for b in uavs[i + 1 :]))
+        assert m["avg_location_error"] == pytest.approx(np.mean(errors), rel=1e-12)
+        assert m["avg_comm_cost"] == pytest.approx(np.mean(comms), rel=1e-12, abs=1e-12)
+        # per agent, GOSPA^2 (p = 2) is at most the identity pairing's sum of squared errors,
+        # M times the agent's error: the run's mean GOSPA is within sqrt(M x its error)
+        n_targets = len(steps[0]["targets"])
+        assert 0 < m["avg_gospa"] <= math.sqrt(n_targets * m["avg_location_error"])
+        assert 0 < m["min_uav_distance_between_steps"] <= min(least_at) + 1e-9
+    assert printed["greedy"][2] == 0.0  # greedy sends nothing
+    assert printed["nbo"][2] > 0.0  # four UAVs crossing: nbo talks
+
+
+def test_the_small_study_example_prints_the_means_of_its_runs(tmp_path):
+    """A row per cell, greedy first, with its run count and the mean error and comm cost of
+    its runs in results.jsonl; every cell ran the same seeds; greedy's comm is zero and
+    fixed's, which talks every step, positive."""
+    lines = _run_example(tmp_path, "small_study.py", "--runs", "2", "--steps", "2")
+    *rows, wrote = lines
+    assert wrote == f"wrote {tmp_path / 'paired_location_error.png'} and the ECDFs beside it"
+    assert (tmp_path / "paired_location_error.png").stat().st_size > 10_000
+    records = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert len(records) == 3 * 2 and all(r["status"] == "ok" for r in records)
+    seeds = {}
+    for r in records:
+        seeds.setdefault(r["index"], set()).add(r["seed"])
+    assert sorted(seeds) == [0, 1] and all(len(s) == 1 for s in seeds.values())  # paired
+    printed = {}
+    for row in rows:
+        cell, runs_word, runs, err_word, err, comm_word, comm = row.split()
+        assert (runs_word, err_word, comm_word) == ("runs", "error", "comm")
+        printed[cell] = (int(runs), float(err), float(comm))
+    assert list(printed) == ["policy=greedy", "policy=nbo", "policy=fixed"]
+    for cell, (runs, err, comm) in printed.items():
+        mine = [r["metrics"] for r in records if r["cell"] == cell]
+        assert runs == len(mine) == 2
+        want_err = np.mean([x["avg_location_error"] for x in mine])
+        want_comm = np.mean([x["avg_comm_cost"] for x in mine])
+        assert err == pytest.approx(want_err, abs=5e-3) and err > 0, cell
+        assert comm == pytest.approx(want_comm, abs=5e-4), cell
+    assert printed["policy=greedy"][2] == 0.0 and printed["policy=fixed"][2] > 0.0
