@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import time
 
 import pytest
 import yaml
@@ -162,9 +161,8 @@ def test_oversize_problems_are_refused_before_anything_is_built(
     changes = [(("planner", k), v) for k, v in planner.items()]
     changes += [(("solver", k), v) for k, v in solver.items()]
     path = scene(tmp_path, changes, **top)
-    start = time.perf_counter()
+    # refused at load: the no_build fixture fails the test if any NLP is built
     assert solve_main([str(path), "--quiet", "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
-    assert time.perf_counter() - start < 5.0  # refused at load, not after a long build
     err = capsys.readouterr().err
     assert "'planner.horizon'" in err and text in err, err
 
