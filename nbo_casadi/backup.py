@@ -50,6 +50,7 @@ from itertools import product
 
 import numpy as np
 
+from . import loiter
 from .backend import column, ops
 from .kinematics import uav_step_clipped
 
@@ -60,9 +61,27 @@ SIDES = (1, -1)  # left, right
 MAX_EXHAUSTIVE_SIDES = 10  # UAVs up to which the start's sides are chosen over all 2^N
 
 
+def robust(scenario) -> bool:
+    """Whether the backups are kept for bounded gusts (``wind.gust_bound`` b > 0, with
+    ``planner.robust_separation``): the loiter of :mod:`nbo_casadi.loiter`, disks 2 b T
+    wider, proposals checked b T apart."""
+    return scenario.gust_bound > 0 and scenario.robust_separation
+
+
+def backup_bank(scenario) -> float:
+    """The backup's nominal bank: phi_max, or the loiter bank phi_b under a gust bound."""
+    return loiter.loiter_bank(scenario) if robust(scenario) else scenario.phi_max
+
+
+def gust_margin(scenario) -> float:
+    """2 b T [m]: how far outside its circle a gust may carry a loitering UAV."""
+    return 2.0 * scenario.gust_bound * scenario.T
+
+
 def turn_per_step(V, scenario):
-    """Delta(V) = g T tan(phi_max) / V: the heading change of one full-bank step [rad]."""
-    return scenario.g * scenario.T * math.tan(scenario.phi_max) / V
+    """Delta(V) = g T tan(phi_b) / V: the heading change of one backup step [rad] (phi_b =
+    phi_max in calm air: a full-bank step)."""
+    return scenario.g * scenario.T * math.tan(backup_bank(scenario)) / V
 
 
 def backup_radius(V, scenario):
@@ -72,14 +91,15 @@ def backup_radius(V, scenario):
 
 
 def backup_disk(state, side, scenario):
-    """(c, rho) of the backup circle of ``state`` (p, q, V, theta) turning to ``side``
-    (+1 left, -1 right): c = p + rho (cos psi, sin psi), psi = theta + side (pi/2 - Delta/2).
-    Works on numpy arrays and CasADi symbols."""
+    """(c, r) of the backup disk of ``state`` (p, q, V, theta) turning to ``side`` (+1 left,
+    -1 right): c = p + rho (cos psi, sin psi), psi = theta + side (pi/2 - Delta/2), and r =
+    rho, or rho + 2 b T under a gust bound. Works on numpy arrays and CasADi symbols."""
     m = ops(state, side)
     V, theta = state[2], state[3]
     rho = backup_radius(V, scenario)
     psi = theta + side * (math.pi / 2.0 - turn_per_step(V, scenario) / 2.0)
-    return column(state[0] + rho * m.cos(psi), state[1] + rho * m.sin(psi)), rho
+    centre = column(state[0] + rho * m.cos(psi), state[1] + rho * m.sin(psi))
+    return centre, (rho + gust_margin(scenario) if robust(scenario) else rho)
 
 
 def disk_margin(disk_a, disk_b, s: float) -> float:
@@ -89,14 +109,31 @@ def disk_margin(disk_a, disk_b, s: float) -> float:
     return float(np.hypot(*(np.asarray(ca_) - np.asarray(cb)))) - ra - rb - s
 
 
-def backup_control(side: int, scenario) -> np.ndarray:
-    """The backup's control: hold the speed, bank fully to ``side``: (0, side phi_max)."""
-    return np.array([0.0, side * scenario.phi_max])
+def backup_control(side: int, scenario, state=None, disk=None) -> np.ndarray:
+    """The backup's control: hold the speed and bank fully to ``side``, (0, side phi_max);
+    under a gust bound, the loiter's aim law about the committed ``disk`` from ``state``
+    (:func:`nbo_casadi.loiter.aim_bank`)."""
+    if not robust(scenario):
+        return np.array([0.0, side * scenario.phi_max])
+    (centre, radius) = disk
+    circle = radius - gust_margin(scenario)
+    return np.array([0.0, loiter.aim_bank(state, np.ravel(centre), circle, side, scenario)])
 
 
-def margins(states: np.ndarray, sides, scenario) -> np.ndarray:
-    """(N, N) pairwise margins of the UAVs' backup disks (diagonal +inf)."""
-    disks = [backup_disk(s, side, scenario) for s, side in zip(states, sides, strict=True)]
+def disks_of(states: np.ndarray, sides, scenario) -> list:
+    """Every UAV's backup disk from its state and side."""
+    return [backup_disk(s, side, scenario) for s, side in zip(states, sides, strict=True)]
+
+
+def centre_uncertainty(scenario) -> float:
+    """b T [m]: how far a gust may move the disk of the state a control leads to."""
+    return scenario.gust_bound * scenario.T if robust(scenario) else 0.0
+
+
+def margins(states: np.ndarray, sides, scenario, disks=None) -> np.ndarray:
+    """(N, N) pairwise margins of the UAVs' committed disks (``disks``; default: from the
+    states and sides), diagonal +inf."""
+    disks = disks_of(states, sides, scenario) if disks is None else disks
     n = len(disks)
     out = np.full((n, n), np.inf)
     for a in range(n):
@@ -105,9 +142,9 @@ def margins(states: np.ndarray, sides, scenario) -> np.ndarray:
     return out
 
 
-def certified(states: np.ndarray, sides, scenario) -> np.ndarray:
+def certified(states: np.ndarray, sides, scenario, disks=None) -> np.ndarray:
     """(N, N) bool: the pairs whose committed disks are s apart (diagonal True)."""
-    return margins(states, sides, scenario) >= -MARGIN_TOL
+    return margins(states, sides, scenario, disks) >= -MARGIN_TOL
 
 
 def initial_sides(states: np.ndarray, scenario) -> np.ndarray:
@@ -162,31 +199,37 @@ def propose(
     sides: np.ndarray,
     scenario,
     backup_reason: str | None = None,
+    disks: list | None = None,
 ) -> Proposal:
     """Step 1 of the protocol (module docstring) for ``agent``'s planned ``control``: the
     side whose disk at the next state has the larger least margin against the certified
-    partners' current disks (the committed side on a tie), if that margin is >= 0; else the
-    backup. ``backup_reason`` set: the planner has no plan, propose the backup."""
-    own_side = int(sides[agent])
-    if backup_reason is not None:
-        return Proposal(agent, backup_control(own_side, scenario), own_side, True, backup_reason)
-    states = np.asarray(states, float)
+    partners' committed disks (``disks``; default: from the states and sides; the committed
+    side on a tie), if that margin is >= b T (0 in calm air); else the backup.
+    ``backup_reason`` set: the planner has no plan, propose the backup."""
     sc = scenario
+    states = np.asarray(states, float)
+    disks = disks_of(states, sides, sc) if disks is None else disks
+    own_side = int(sides[agent])
+    own_backup = backup_control(own_side, sc, states[agent], disks[agent])
+    if backup_reason is not None:
+        return Proposal(agent, own_backup, own_side, True, backup_reason)
     nxt = uav_step_clipped(states[agent], control, sc.T, sc.g, sc.v_min, sc.v_max)
-    pairs = certified(states, sides, sc)
-    partners = [j for j in range(len(states)) if j != agent and pairs[agent, j]]
-    partner_disks = [backup_disk(states[j], sides[j], sc) for j in partners]
+    pairs = certified(states, sides, sc, disks)
+    partner_disks = [disks[j] for j in range(len(states)) if j != agent and pairs[agent, j]]
+    need = centre_uncertainty(sc)
     best_side, best = own_side, -np.inf
     for side in (own_side, -own_side):
         disk = backup_disk(nxt, side, sc)
         least = min((disk_margin(disk, d, sc.min_separation) for d in partner_disks), default=0.0)
+        if partner_disks:
+            least -= need
         if least > best:
             best_side, best = side, least
     if best >= 0.0:
         return Proposal(agent, np.asarray(control, float), best_side, False)
     return Proposal(
         agent,
-        backup_control(own_side, sc),
+        own_backup,
         own_side,
         True,
         f"no certified disk after the plan's control ({-best:.3g} m short)",
@@ -202,7 +245,13 @@ BLENDS = (1.0, 0.75, 0.5, 0.25)  # step 2's candidates: backup + t (proposal - b
 
 
 def accepted(
-    agent: int, proposals: list[Proposal], states: np.ndarray, sides: np.ndarray, scenario, step
+    agent: int,
+    proposals: list[Proposal],
+    states: np.ndarray,
+    sides: np.ndarray,
+    scenario,
+    step,
+    disks: list | None = None,
 ) -> tuple[np.ndarray, int, float, str | None]:
     """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (control,
     side, t, why). In the step's :func:`priority` order each agent's final disk is settled
@@ -210,15 +259,20 @@ def accepted(
     backup b, for t in BLENDS and either side: the first whose disk is certified against
     the final disk of every certified partner settled before it and the committed disk of
     every one after it; else its backup (t = 0, its committed disk; ``why`` says which
-    partner's disk was in the way). Every agent computes the same answers, from the same
-    broadcast data."""
+    partner's disk was in the way). ``disks``: the committed disks (default: from the states
+    and sides). Under a gust bound a disk reached by a control is known to b T, so a
+    candidate needs a margin of b T against a committed disk and 2 b T against another
+    reached one. Every agent computes the same answers, from the same broadcast data."""
     sc = scenario
     states = np.asarray(states, float)
-    pairs = certified(states, sides, sc)
-    final = [backup_disk(x, side, sc) for x, side in zip(states, sides, strict=True)]
+    committed = disks_of(states, sides, sc) if disks is None else disks
+    pairs = certified(states, sides, sc, committed)
+    final = list(committed)
+    known_to = [0.0] * len(states)  # how well each final disk is known: 0 or b T
+    need = centre_uncertainty(sc)
     for i in priority(len(states), step):
         prop, own = proposals[i], int(sides[i])
-        base = backup_control(own, sc)
+        base = backup_control(own, sc, states[i], committed[i])
         outcome = (base, own, 0.0, prop.reason)
         if not prop.backup:
             partners = [j for j in range(len(states)) if j != i and pairs[i, j]]
@@ -229,11 +283,17 @@ def accepted(
                 for side in (prop.side, -prop.side):
                     disk = backup_disk(nxt, side, sc)
                     clash = next(
-                        (j for j in partners if disk_margin(disk, final[j], sc.min_separation) < 0),
+                        (
+                            j
+                            for j in partners
+                            if disk_margin(disk, final[j], sc.min_separation) - need - known_to[j]
+                            < 0
+                        ),
                         None,
                     )
                     if clash is None:
-                        final[i], outcome = disk, (control, side, t, None)
+                        final[i], known_to[i] = disk, need
+                        outcome = (control, side, t, None)
                         break
                 if clash is None:
                     break

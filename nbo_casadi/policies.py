@@ -58,6 +58,9 @@ class AgentView:
     # this agent's own beta when it keeps a comm budget (nbo_casadi.budget); None: the
     # scenario's planner.beta
     beta: float | None = None
+    # every UAV's committed backup disk (centre, radius) under a gust bound (the same free
+    # broadcast); None: each is the disk of its state and side
+    backup_disks: list | None = None
 
 
 @dataclass
@@ -146,6 +149,7 @@ def decide(
             view.backup_sides,
             sc,
             None if result.success else "no solve succeeded",
+            view.backup_disks,
         )
         out.control, out.side, out.backup = proposal.control, proposal.side, proposal.reason
         out.blend = 0.0 if proposal.backup else 1.0

@@ -183,6 +183,12 @@ class Scenario:
         "planner.wind_aware", bool, True,
         "plan in the air mass of the mean wind (false: as if the air were calm)",
     )  # fmt: skip
+    robust_separation: bool = key(
+        "planner.robust_separation", bool, True,
+        "keep the separation for gusts up to wind.gust_bound (false: the calm-air backups and "
+        "margins, to measure what the robust ones buy)",
+        model=True,
+    )  # fmt: skip
     comm_budget: float = key(
         "planner.comm_budget", float, 0.0,
         "C: each agent's mean comm cost per step over the run, met by adapting its beta "
@@ -302,7 +308,7 @@ class Scenario:
     gust_bound: float = key(
         "wind.gust_bound", float, 0.0,
         "b [m/s]: the largest gust speed the separation is kept for (0 = calm air only)",
-        bounds=(0.0, 20.0),
+        bounds=(0.0, 20.0), model=True,
     )  # fmt: skip
     solver_max_iter: int = key(
         "solver.max_iter", int, 200, "IPOPT max_iter", bounds=(1, 1_000_000), model=True
@@ -688,7 +694,7 @@ def parse_scenario(
     for f, k in FIELDS.items():
         if k.to_field is not None:
             fields[f] = k.to_field(fields[f])
-    return Scenario(
+    scenario = Scenario(
         **fields,
         uav_states=tuple(
             (u["x"], u["y"], u["speed"], math.radians(u["heading_deg"])) for u in uavs
@@ -697,6 +703,14 @@ def parse_scenario(
         source=source,
         raw=raw,
     )
+    if scenario.min_separation > 0 and scenario.gust_bound > 0 and scenario.robust_separation:
+        from .loiter import LoiterError, loiter_bank
+
+        try:
+            loiter_bank(scenario)
+        except LoiterError as exc:
+            _fail(source, "wind.gust_bound", f"is {scenario.gust_bound:g} m/s, but {exc}")
+    return scenario
 
 
 def parse_set(items: list[str], prog: str = "--set") -> dict[str, Any]:

@@ -19,7 +19,8 @@ With D_j(k) = D(state of UAV j at node k, sigma_j) and margin(D, D') = |c - c'| 
 
 Each row is divided by c = s + max(0, d_0 - reach) (d_0 the pair's distance now, reach the
 most a pair's disks can close within the plan), so rows of far-apart pairs stay O(1), and
-has a slack sigma >= 0: w (margin - PLAN_BUFFER) / c + sigma >= 0, with rho_sep sum sigma in
+has a slack sigma >= 0: w (margin - buffer) / c + sigma >= 0 (buffer = PLAN_BUFFER, plus
+2 b T under a gust bound: each disk a control reaches is known to b T), with rho_sep sum sigma in
 the NLP's objective: an exact penalty, whose slacks are 0 wherever a separated plan exists
 (always, from a certified start: everyone flying their backup is one). A plan with slack
 left is not flown: the protocol checks the control itself.
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .backup import backup_disk, backup_radius
+from .backup import backup_disk, backup_radius, centre_uncertainty
 
 # rho_sep: cost of a unit of normalised shortfall sigma (s short at the least = 1)
 SEPARATION_PENALTY = 1.0e4
@@ -121,6 +122,8 @@ def separation_block(scenario, structure, state, P: dict) -> SeparationBlock:
             return 1.0 - (1.0 - sense[row.a]) * (1.0 - sense[row.b])
         return sense[row.a]
 
+    # under a gust bound each reached disk is known to b T: the rows ask for both ends'
+    buffer = PLAN_BUFFER + 2.0 * centre_uncertainty(scenario)
     slack = ca.SX.sym("separation_slack", len(rows_))
     sigma = SLACK_SCALE * slack
     g, out = [], {k: [] for k in SEPARATION_OUTPUTS}
@@ -130,10 +133,10 @@ def separation_block(scenario, structure, state, P: dict) -> SeparationBlock:
         margin = ca.sqrt(ca.sumsqr(c_a - c_b) + 1e-6) - r_a - r_b - s
         scale = s + ca.fmax(0.0, ca.norm_2(position0(row.a) - position0(row.b)) - reach)
         w = weight(row)
-        g.append(w * (margin - PLAN_BUFFER) / scale + sigma[n])
+        g.append(w * (margin - buffer) / scale + sigma[n])
         out["margin"].append(margin)
         out["weight"].append(w)
-        out["least_slack"].append(w * ca.fmax(0.0, PLAN_BUFFER - margin) / scale)
+        out["least_slack"].append(w * ca.fmax(0.0, buffer - margin) / scale)
     report = {k: ca.vertcat(*v) for k, v in out.items()}
     return SeparationBlock(slack, ca.vertcat(*g), SEPARATION_PENALTY * ca.sum1(sigma), report)
 

@@ -84,6 +84,9 @@ class World:
     uav_positions: deque  # (N, 2) arrays of the last L steps before now
     # the committed backup sides (N,), +1 left, -1 right; None with no minimum separation
     backup_sides: np.ndarray | None = None
+    # the committed backup disks [(centre, radius)] under a gust bound, in the protocol's
+    # axes (protocol_states); None: each is the disk of its UAV's state and side
+    backup_disks: list | None = None
     # each UAV's gust velocity (N, 2) [m/s]; None without gusts
     gusts: np.ndarray | None = None
     # the autopilot: flown bank (N,) [rad] and speed reference (N,) [m/s]; None without lags
@@ -143,6 +146,7 @@ def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView
         agent.previous_plan,
         None if world.backup_sides is None else world.backup_sides.copy(),
         None if agent.budget is None else agent.budget.beta,
+        None if world.backup_disks is None else list(world.backup_disks),
     )
 
 
@@ -292,6 +296,8 @@ def start(
     world = World(np.array(s.uav_states, float), truth, deque(maxlen=max(s.history, 1)))
     if s.min_separation > 0 and s.n_uavs > 1:
         world.backup_sides = backup.initial_sides(world.uav_states, s)
+        if backup.robust(s):
+            world.backup_disks = backup.disks_of(world.uav_states, world.backup_sides, s)
     if s.gust_std > 0:  # drawn only then: without gusts the run's draws are as before
         world.gusts = wind.gust_start(s.n_uavs, s.gust_std, rng)
     if s.bank_time_constant > 0 or s.speed_time_constant > 0:  # wings level, holding V0
@@ -357,6 +363,16 @@ def sense_and_track(state: RunState) -> list[Observation]:
 def in_air_mass(scenario: Scenario) -> bool:
     """Whether the planners and the backup protocol work in the air mass of the mean wind."""
     return scenario.wind_aware and any(scenario.wind)
+
+
+def protocol_states(scenario: Scenario, states: np.ndarray, step: int) -> np.ndarray:
+    """The UAV states at ``step`` in the axes the planners and the protocol work in: the air
+    mass of the mean wind when the planner knows it (:func:`in_air_mass`), else the ground."""
+    if not in_air_mass(scenario):
+        return states
+    out = np.array(states, float)
+    out[:, 0:2] -= wind.air_offset(scenario.wind, step, scenario.T)
+    return out
 
 
 def views(state: RunState) -> list[AgentView]:
@@ -490,8 +506,17 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     )
     if world.backup_sides is not None:
         record["backup_sides"] = world.backup_sides.tolist()
-        record["uncertified_pairs"] = uncertified_pairs(world.uav_states, world.backup_sides, s)
+        record["uncertified_pairs"] = uncertified_pairs(
+            world.uav_states, world.backup_sides, s, world.backup_disks
+        )
         world.backup_sides = np.array([d.side for d in decisions], int)
+        if world.backup_disks is not None:  # a backup keeps its disk; a control's is new
+            reached = protocol_states(s, next_states, k + 1)
+            world.backup_disks = [
+                disk if d.blend == 0.0 else backup.backup_disk(reached[i], d.side, s)
+                for i, (disk, d) in enumerate(zip(world.backup_disks, decisions, strict=True))
+            ]
+            record["backup_disks"] = [[*np.ravel(c).tolist(), r] for c, r in world.backup_disks]
     state.log.append(record)
     world.uav_positions.append(positions)
     world.uav_states = next_states
@@ -504,10 +529,12 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     return record
 
 
-def uncertified_pairs(states: np.ndarray, sides: np.ndarray, scenario: Scenario) -> list:
+def uncertified_pairs(
+    states: np.ndarray, sides: np.ndarray, scenario: Scenario, disks: list | None = None
+) -> list:
     """The UAV pairs [a, b] whose committed backup disks are not s apart (outside the
     guarantee: a start outside the recoverable set, until its planners part them)."""
-    ok = backup.certified(states, sides, scenario)
+    ok = backup.certified(states, sides, scenario, disks)
     a, b = np.triu_indices(len(states), 1)
     return [[int(i), int(j)] for i, j in zip(a, b, strict=True) if not ok[i, j]]
 
@@ -523,13 +550,10 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
         backup.Proposal(i, d.control, d.side, d.backup is not None, d.backup)
         for i, d in enumerate(decisions)
     ]
-    states = world.uav_states
-    if in_air_mass(s):  # the axes the planners proposed in
-        states = states.copy()
-        states[:, 0:2] -= wind.air_offset(s.wind, state.step, s.T)
+    states = protocol_states(s, world.uav_states, state.step)
     for i, d in enumerate(decisions):
         control, side, t, why = backup.accepted(
-            i, proposals, states, world.backup_sides, s, state.step
+            i, proposals, states, world.backup_sides, s, state.step, world.backup_disks
         )
         d.control, d.side, d.blend, d.backup = control, side, t, why
 

@@ -1,0 +1,125 @@
+"""The separation under bounded gusts (``wind.gust_bound``; docs/model.md, 11): the loiter's
+aim law keeps its disk against the worst gusts, the bound is refused where the limits cannot
+reject it, and in closed loop no policy comes closer than s under the adversary."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from nbo_casadi import backup, loiter
+from nbo_casadi.cli import EXIT_BAD_INPUT, solve_main
+from nbo_casadi.scenario import ScenarioError, parse_scenario, replace
+from nbo_casadi.simulation import run
+
+from .conftest import SCENARIOS
+
+S = 25.0
+HEAD_ON = [
+    {"x": -150.0, "y": 0.0, "speed": 25.0, "heading_deg": 0.0},
+    {"x": 150.0, "y": 0.0, "speed": 25.0, "heading_deg": 180.0},
+]
+
+
+def _gusts(kind: str, p, c, k: int, rng) -> np.ndarray:
+    radial = (p - c) / np.linalg.norm(p - c)
+    if kind == "random":
+        d = rng.normal(size=2)
+        return d / np.linalg.norm(d)
+    return {
+        "out": radial,
+        "in": -radial,
+        "along": np.array([-radial[1], radial[0]]),
+        "against": np.array([radial[1], -radial[0]]),
+        "switching": radial if (k // 3) % 2 else -radial,
+    }[kind]
+
+
+@pytest.mark.parametrize("b", [0.5, 2.0, 4.0])
+def test_the_aim_law_keeps_the_loiter_inside_its_disk_under_gusts_at_the_bound(two_uav, b):
+    """Every step pushed at exactly b (outward, inward, along, against, switching, random):
+    the position never leaves R + 2 b T of the centre, and no bank beyond phi_max is asked
+    for (the law's own clip never acts)."""
+    sc = replace(two_uav, **{"wind.gust_bound": b, "uav.min_separation": S})
+    phi_b = loiter.loiter_bank(sc)
+    assert phi_b < sc.phi_max
+    rng = np.random.default_rng(5)
+    for V in (sc.v_min, 17.0, sc.v_max):
+        for side in (1, -1):
+            for kind in ("out", "in", "along", "against", "switching", "random"):
+                state = np.array([0.0, 0.0, V, 0.4])
+                centre, radius = backup.backup_disk(state, side, sc)
+                centre, circle = np.ravel(centre), radius - 2 * b * sc.T
+                assert circle == pytest.approx(backup.backup_radius(V, sc))
+                p, theta = state[0:2].copy(), state[3]
+                for k in range(400):
+                    phi = loiter.aim_bank([*p, V, theta], centre, circle, side, sc)
+                    turn = sc.g * sc.T * math.tan(phi) / V
+                    assert abs(phi) < sc.phi_max  # the clip never binds
+                    u = b * _gusts(kind, p, centre, k, rng)
+                    p = p + V * sc.T * np.array([math.cos(theta), math.sin(theta)]) + u * sc.T
+                    theta += turn
+                    assert np.linalg.norm(p - centre) <= radius + 1e-9, (V, side, kind, k)
+
+
+def test_without_gusts_the_aim_law_is_the_calm_polygon(two_uav):
+    """At b -> 0 the loiter bank is phi_max, and from a vertex the aim law asks phi_b."""
+    sc = replace(two_uav, **{"wind.gust_bound": 1e-9, "uav.min_separation": S})
+    assert loiter.loiter_bank(sc) == pytest.approx(sc.phi_max, abs=1e-5)
+    sc = replace(two_uav, **{"wind.gust_bound": 1.0, "uav.min_separation": S})
+    state = np.array([10.0, -5.0, 20.0, 1.1])
+    centre, radius = backup.backup_disk(state, -1, sc)
+    phi = backup.backup_control(-1, sc, state, (centre, radius))[1]
+    assert phi == pytest.approx(-loiter.loiter_bank(sc), abs=1e-9)
+
+
+def test_a_bound_the_limits_cannot_reject_is_refused_naming_the_key_and_the_limit(
+    two_uav, tmp_path, capsys
+):
+    largest = loiter.largest_bound(replace(two_uav, **{"uav.min_separation": S}))
+    assert 1.0 < largest < two_uav.v_min
+    with pytest.raises(ScenarioError, match="'wind.gust_bound'.*the largest these limits reject"):
+        replace(two_uav, **{"wind.gust_bound": largest + 0.01, "uav.min_separation": S})
+    replace(two_uav, **{"wind.gust_bound": largest - 0.01, "uav.min_separation": S})
+    args = [str(SCENARIOS / "two_uav.yaml"), "--quiet", "--out", str(tmp_path), "--set"]
+    assert solve_main([*args, "wind.gust_bound=6"]) == EXIT_BAD_INPUT
+    assert f"{largest:.3g} m/s" in capsys.readouterr().err
+
+
+def _head_on(two_uav, robust: bool, b: float = 3.0):
+    data = two_uav.to_dict()
+    data.update(steps=16, uavs=HEAD_ON, targets=[{"x": 0.0, "y": 0.0, "vx": 0.0, "vy": 0.0}])
+    data["planner"].update(horizon=4, history=0, search="fast", robust_separation=robust)
+    data["uav"]["min_separation"] = S
+    data["wind"].update(gust_model="toward-nearest", gust_bound=b)
+    del data["n_uavs"], data["n_targets"]
+    return parse_scenario(data, "head-on under the adversary")
+
+
+def _least_distance(steps) -> float:
+    """The least UAV distance over the run from the logged states alone: each UAV flies a
+    straight chord from one logged position to the next (the least over t in [0, 1] of a
+    quadratic in closed form)."""
+    least = math.inf
+    for a, b in zip(steps, steps[1:], strict=False):
+        p0, p1 = np.array(a["uavs"])[:, 0:2], np.array(b["uavs"])[:, 0:2]
+        r0, r1 = p0[0] - p0[1], p1[0] - p1[1]
+        d = r1 - r0
+        t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
+        least = min(least, float(np.linalg.norm(r0 + t * d)))
+    return least
+
+
+@pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
+def test_under_the_adversary_the_robust_margins_keep_s_and_the_calm_ones_do_not(two_uav, policy):
+    """Head-on at 50 m/s closing, every step each UAV pushed at b = 3 m/s toward the other:
+    with the robust backups no step comes closer than s (recomputed from the logged states);
+    with the calm-air margins the same world breaks it."""
+    robust = run(_head_on(two_uav, True), policy=policy)
+    assert robust.metrics["separation_violations"] == 0
+    assert _least_distance(list(robust.steps)) >= S
+    assert all(s["uncertified_pairs"] == [] for s in robust.steps)
+    calm = run(_head_on(two_uav, False), policy=policy)
+    assert _least_distance(list(calm.steps)) < S
