@@ -685,6 +685,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "ipopt.sb": "yes",
         "print_time": False,
         "error_on_fail": False,
+        # the parameters' multipliers are never read; their gradient is not smooth where
+        # two UAVs coincide (the separation rows' scale), so it is not computed
+        "calc_lam_p": False,
     }
     # common subexpressions merged (e.g. R's off-diagonal entry, built twice): fewer
     # instructions in f, g and the derivatives IPOPT's oracle builds from them

@@ -535,3 +535,18 @@ def test_agent_frame_and_scorer_see_the_same_penalty(three_uav):
         assert scorer.cost(indices) == pytest.approx(world, rel=1e-12)
         penalties.append(terms.separation)
     assert max(penalties) > 0  # the random plans break the separation: the penalty is there
+
+
+@pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
+def test_two_uavs_at_one_point_part_without_solver_warnings(two_uav, policy, capfd):
+    """Both UAVs start at the same point with the same heading: explicit Euler keeps them
+    together for one step whatever the controls, the committed sides part them from the next
+    (the same every run), and the NLP's rows are evaluated at zero distance without a NaN
+    or a warning on the user's screen."""
+    uav = {"x": 0.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0}
+    sc = scene(two_uav, S, [dict(uav), dict(uav)], one_target(0.0, 0.0), policy, steps=4)
+    first, again = run(sc).steps, run(sc).steps
+    assert first[1]["min_uav_distance"] == 0.0 and first[2]["min_uav_distance"] > 10.0
+    assert [s["uavs"] for s in first] == [s["uavs"] for s in again]
+    out = capfd.readouterr()
+    assert "NaN" not in out.err + out.out and "WARNING" not in out.err + out.out
