@@ -63,7 +63,7 @@ def summary_table(metrics: dict, scenario=None) -> str:
     c = 100.0 if scenario is None else scenario.ospa_cutoff
     rows = [
         ("average target-location error [m^2]", f"{metrics['avg_location_error']:.3f}"),
-        ("average communication cost", f"{metrics['avg_comm_cost']:.3f}"),
+        ("average communication cost (team, per step)", f"{metrics['avg_comm_cost']:.3f}"),
         ("mean target-to-nearest-UAV distance [m]", f"{metrics['avg_target_uav_distance']:.1f}"),
         (
             f"GOSPA / OSPA [m] (p = {p:g}, c = {c:g} m)",
@@ -85,6 +85,14 @@ def summary_table(metrics: dict, scenario=None) -> str:
         ("steps closer than the separation", f"{metrics['separation_violations']}"),
         ("plans short of the separation", f"{metrics['planned_separation_violations']}"),
     ]
+    if scenario is not None and scenario.comm_budget > 0:  # C is each agent's own mean
+        rows[2:2] = [
+            ("comm budget C (each agent, per step)", f"{scenario.comm_budget:.3f}"),
+            (
+                "average communication cost (each agent, per step)",
+                f"{metrics['avg_comm_cost'] / scenario.n_uavs:.3f}",
+            ),
+        ]
     if metrics.get("recoverable_start") is not None:  # the backup-circle guarantee
         rows += [
             ("start recoverable (separation guaranteed)", str(metrics["recoverable_start"])),

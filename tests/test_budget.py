@@ -160,3 +160,25 @@ def test_budget_off_gives_the_results_of_the_model_before_it_had_one(free_run):
     for key, value in PRE_BUDGET_METRICS.items():
         assert result.metrics[key] == pytest.approx(value, rel=1e-6)
     assert all("comm_budget" not in s for r in (result, free_run) for s in r.steps)
+
+
+def test_the_summary_table_states_the_budget_against_each_agents_own_mean(budget_run):
+    """C is each agent's own mean per step: the table's per-agent figure is the mean of the
+    agents' own means (their budgets' last mean_comm_cost), the team's N times it."""
+    from nbo_casadi.cli import summary_table
+
+    C, result = budget_run
+    rows = dict(
+        line.rsplit("  ", 1) for line in summary_table(result.metrics, result.scenario).splitlines()
+    )
+    rows = {
+        k.strip(): float(v)
+        for k, v in rows.items()
+        if k.strip().startswith(("comm", "average comm"))
+    }
+    own = [e["mean_comm_cost"] for e in result.steps[-1]["comm_budget"]]
+    assert rows["comm budget C (each agent, per step)"] == pytest.approx(C, abs=5e-4)
+    each = rows["average communication cost (each agent, per step)"]
+    assert each == pytest.approx(np.mean(own), abs=5e-4)
+    team = rows["average communication cost (team, per step)"]
+    assert team == pytest.approx(len(own) * np.mean(own), abs=1e-3)
