@@ -20,9 +20,10 @@ Sections (each can be skipped, see --help):
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
 - separation: what the minimum UAV separation costs: the fast search's decisions on the
   snapshots of three_uav (12 steps) and generated scenes (3x4, 8x8) run with the shipped
-  25 m, each decided again with ``uav.min_separation`` 0, uncompiled on both sides (the same
-  footing, no compile for the variant): the ratio of the CPU medians and the per-decision
-  ratios;
+  25 m, each decided again with ``uav.min_separation`` 0 and with the 25 m kept for gusts
+  up to 1 m/s (``wind.gust_bound``: the loiter backups' wider disks and margins), uncompiled
+  on every side (the same footing, no compile for the variants): the ratio of the CPU
+  medians and the per-decision ratios;
 - stress: the separation's stress set (``tools/stress_separation.py``): 200 generated scenes
   under every policy, violations and least distances per policy and start class;
 - run: wall time of ``nbo-solve scenarios/two_uav.yaml`` end to end: uncompiled, compiled
@@ -336,12 +337,16 @@ def bench_scaling(sizes, steps: int) -> list:
     return rows
 
 
+ROBUST_GUST_BOUND = 1.0  # m/s: the separation section's robust rows (wind.gust_bound)
+
+
 def bench_separation(scenes, steps: int) -> list:
-    """The same decisions with ``uav.min_separation`` at the shipped 25 m and at 0: the
-    snapshots of a run with the separation on, each decided by the fast search both ways,
-    uncompiled on both sides (the variant is a new structure: the same footing, no compile).
-    Reports each side's times, the ratio of the CPU medians and the median and p95 of the
-    per-decision CPU ratios."""
+    """The same decisions with ``uav.min_separation`` at the shipped 25 m and at 0, and at
+    25 m kept for gusts up to ROBUST_GUST_BOUND (the loiter backups and their margins): the
+    snapshots of a run with the separation on, each decided by the fast search every way,
+    uncompiled on every side (each variant is a new structure: the same footing, no
+    compile). Reports each side's times, the ratio of the CPU medians (the robust row's to
+    the nominal's) and the median and p95 of the per-decision CPU ratios."""
     set_compile(False)
     rows = []
     for label, sc0, n_steps in scenes:
@@ -371,6 +376,31 @@ def bench_separation(scenes, steps: int) -> list:
         print(
             f"  separation, {label}: {a['cpu_median_ms']:.0f} ms against "
             f"{b['cpu_median_ms']:.0f} ms CPU ({a['cpu_ratio']:.2f}x)",
+            flush=True,
+        )
+        # the robust margins for a gust bound, on the same decisions, against the nominal
+        robust = replace(on, **{"wind.gust_bound": ROBUST_GUST_BOUND})
+        decide(fast_search, robust, views[0])  # builds the variant's solver, untimed
+        runs = [decide(fast_search, robust, v) for v in views]
+        ratios = np.array([r["cpu"] / n["cpu"] for r, n in zip(runs, pair[25.0], strict=True)])
+        rows.append(
+            {
+                "scene": label,
+                "n_uavs": on.n_uavs,
+                "n_targets": on.n_targets,
+                "min_separation": 25.0,
+                "gust_bound": ROBUST_GUST_BOUND,
+                **stats(runs),
+                "iterations_mean": float(np.mean([r["iterations"] for r in runs])),
+            }
+        )
+        r = rows[-1]
+        r["cpu_ratio_to_nominal"] = r["cpu_median_ms"] / a["cpu_median_ms"]
+        r["paired_ratio_median"] = float(np.median(ratios))
+        r["paired_ratio_p95"] = float(np.percentile(ratios, 95))
+        print(
+            f"  separation for gusts <= {ROBUST_GUST_BOUND:g} m/s, {label}: "
+            f"{r['cpu_median_ms']:.0f} ms CPU ({r['cpu_ratio_to_nominal']:.2f}x the nominal)",
             flush=True,
         )
     set_compile(True)
@@ -609,13 +639,20 @@ def report(res: dict) -> str:
         rows = [
             [
                 r["scene"],
-                f"{r['min_separation']:g}",
+                f"{r['min_separation']:g}"
+                + (f", gusts <= {r['gust_bound']:g} m/s" if r.get("gust_bound") else ""),
                 f"{r['median_ms']:.0f}",
                 f"{r['p95_ms']:.0f}",
                 f"{r['cpu_median_ms']:.0f}",
                 f"{r['cpu_p95_ms']:.0f}",
                 f"{r['iterations_mean']:.1f}",
-                f"{r['cpu_ratio']:.2f}" if "cpu_ratio" in r else "",
+                f"{r['cpu_ratio']:.2f}"
+                if "cpu_ratio" in r
+                else (
+                    f"{r['cpu_ratio_to_nominal']:.2f} of 25 m"
+                    if "cpu_ratio_to_nominal" in r
+                    else ""
+                ),
                 f"{r['paired_ratio_median']:.2f} / {r['paired_ratio_p95']:.2f}"
                 if "paired_ratio_median" in r
                 else "",
