@@ -123,3 +123,55 @@ def test_under_the_adversary_the_robust_margins_keep_s_and_the_calm_ones_do_not(
     assert all(s["uncertified_pairs"] == [] for s in robust.steps)
     calm = run(_head_on(two_uav, False), policy=policy)
     assert _least_distance(list(calm.steps)) < S
+
+
+def _stress_scenes(count: int):
+    import importlib.util
+
+    from .conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location(
+        "stress_separation", ROOT / "tools" / "stress_separation.py"
+    )
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool.stress_scenes(count, seed=0, max_uavs=4)
+
+
+DISTURBED_SLICE = 12  # the stress set's first scenes: each kind three times, N = 2..4
+WORLDS = {  # each scene's world, in turn: the adversary, and wind with it
+    0: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0},
+    1: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 2.0, "wind.velocity": [9.0, -5.0]},
+    2: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.5, "wind.velocity": [-12.0, 0.0]},
+}
+
+
+@pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
+def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_uav, policy):
+    """The stress set's head-on, overtaking, converging and random starts in a mean wind of
+    up to 12 m/s, every UAV pushed toward its nearest neighbour at the bound every step: no
+    step of a start recoverable under the robust disks comes closer than s, by the distances
+    recomputed from the logged states."""
+    recovered = 0
+    for n, (name, spec) in enumerate(_stress_scenes(DISTURBED_SLICE)):
+        data = two_uav.to_dict()
+        data.update(name=name, steps=6, policy=policy, uavs=spec["uavs"], targets=spec["targets"])
+        data["planner"].update(spec["planner"], horizon=3, history=0, search="fast")
+        data["uav"]["min_separation"] = S
+        del data["n_uavs"], data["n_targets"]
+        sc = parse_scenario(data, f"disturbed {name}", WORLDS[n % 3])
+        result = run(sc)
+        if not result.metrics["recoverable_start"]:
+            continue
+        recovered += 1
+        steps = list(result.steps)
+        assert result.metrics["separation_violations"] == 0, name
+        for a, b in zip(steps, steps[1:], strict=False):
+            p0, p1 = np.array(a["uavs"])[:, 0:2], np.array(b["uavs"])[:, 0:2]
+            for i in range(len(p0)):
+                for j in range(i + 1, len(p0)):
+                    r0, r1 = p0[i] - p0[j], p1[i] - p1[j]
+                    d = r1 - r0
+                    t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
+                    assert np.linalg.norm(r0 + t * d) >= S - 1e-6, (name, a["step"], i, j)
+    assert recovered >= 8
