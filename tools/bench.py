@@ -349,58 +349,48 @@ def bench_separation(scenes, steps: int) -> list:
     the nominal's) and the median and p95 of the per-decision CPU ratios."""
     set_compile(False)
     rows = []
+
+    def row(label, sc, runs, against=None, **extra) -> dict:
+        """One variant's times; ``against`` (the same decisions under another variant):
+        the median and p95 of the per-decision CPU ratios to it."""
+        out = {
+            "scene": label,
+            "n_uavs": sc.n_uavs,
+            "n_targets": sc.n_targets,
+            "min_separation": sc.min_separation,
+            **extra,
+            **stats(runs),
+            "iterations_mean": float(np.mean([r["iterations"] for r in runs])),
+        }
+        if against is not None:
+            ratios = np.array([a["cpu"] / b["cpu"] for a, b in zip(runs, against, strict=True)])
+            out["paired_ratio_median"] = float(np.median(ratios))
+            out["paired_ratio_p95"] = float(np.percentile(ratios, 95))
+        return out
+
+    def timed(sc, views) -> list:
+        decide(fast_search, sc, views[0])  # builds the variant's solver, untimed
+        return [decide(fast_search, sc, v) for v in views]
+
     for label, sc0, n_steps in scenes:
         on = replace(sc0, **{"uav.min_separation": 25.0})
         off = replace(sc0, **{"uav.min_separation": 0.0})
+        # the robust margins for a gust bound, on the same decisions
+        robust = replace(on, **{"wind.gust_bound": ROBUST_GUST_BOUND})
         views = [v for _, v in snapshots(on, n_steps or steps) if v.step >= 1]
-        pair = {25.0: [decide(fast_search, on, v) for v in views]}
-        decide(fast_search, off, views[0])  # builds the variant's solver, untimed
-        pair[0.0] = [decide(fast_search, off, v) for v in views]
-        ratios = np.array([a["cpu"] / b["cpu"] for a, b in zip(*pair.values(), strict=True)])
-        for sep, runs in pair.items():
-            rows.append(
-                {
-                    "scene": label,
-                    "n_uavs": on.n_uavs,
-                    "n_targets": on.n_targets,
-                    "min_separation": sep,
-                    **stats(runs),
-                    "iterations_mean": float(np.mean([r["iterations"] for r in runs])),
-                }
-            )
-        a, b = rows[-2], rows[-1]
+        nominal = [decide(fast_search, on, v) for v in views]
+        free = timed(off, views)
+        a, b = row(label, on, nominal, free), row(label, off, free)
         a["cpu_ratio"] = a["cpu_median_ms"] / b["cpu_median_ms"]
         a["cpu_p95_ratio"] = a["cpu_p95_ms"] / b["cpu_p95_ms"]
-        a["paired_ratio_median"] = float(np.median(ratios))
-        a["paired_ratio_p95"] = float(np.percentile(ratios, 95))
+        r = row(label, robust, timed(robust, views), nominal, gust_bound=ROBUST_GUST_BOUND)
+        r["cpu_ratio_to_nominal"] = r["cpu_median_ms"] / a["cpu_median_ms"]
+        rows += [a, b, r]
         print(
             f"  separation, {label}: {a['cpu_median_ms']:.0f} ms against "
-            f"{b['cpu_median_ms']:.0f} ms CPU ({a['cpu_ratio']:.2f}x)",
-            flush=True,
-        )
-        # the robust margins for a gust bound, on the same decisions, against the nominal
-        robust = replace(on, **{"wind.gust_bound": ROBUST_GUST_BOUND})
-        decide(fast_search, robust, views[0])  # builds the variant's solver, untimed
-        runs = [decide(fast_search, robust, v) for v in views]
-        ratios = np.array([r["cpu"] / n["cpu"] for r, n in zip(runs, pair[25.0], strict=True)])
-        rows.append(
-            {
-                "scene": label,
-                "n_uavs": on.n_uavs,
-                "n_targets": on.n_targets,
-                "min_separation": 25.0,
-                "gust_bound": ROBUST_GUST_BOUND,
-                **stats(runs),
-                "iterations_mean": float(np.mean([r["iterations"] for r in runs])),
-            }
-        )
-        r = rows[-1]
-        r["cpu_ratio_to_nominal"] = r["cpu_median_ms"] / a["cpu_median_ms"]
-        r["paired_ratio_median"] = float(np.median(ratios))
-        r["paired_ratio_p95"] = float(np.percentile(ratios, 95))
-        print(
-            f"  separation for gusts <= {ROBUST_GUST_BOUND:g} m/s, {label}: "
-            f"{r['cpu_median_ms']:.0f} ms CPU ({r['cpu_ratio_to_nominal']:.2f}x the nominal)",
+            f"{b['cpu_median_ms']:.0f} ms CPU ({a['cpu_ratio']:.2f}x); for gusts <= "
+            f"{ROBUST_GUST_BOUND:g} m/s {r['cpu_median_ms']:.0f} ms "
+            f"({r['cpu_ratio_to_nominal']:.2f}x the nominal)",
             flush=True,
         )
     set_compile(True)
