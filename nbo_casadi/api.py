@@ -1,4 +1,4 @@
-"""The Python face of the package: build a scenario, run it, look at the result, run a study.
+"""The Python face of the package: build a scenario, run it, look at the result, run a study::
 
     import nbo_casadi as nbo
 
@@ -33,7 +33,33 @@ def make_scenario(
 ) -> Scenario:
     """A validated scenario from a YAML file, a mapping of its sections (``name`` labels it
     in error messages) or another scenario, with dotted-key ``overrides`` on top (as
-    ``--set`` takes them: ``{"uav.min_separation": 0}``)."""
+    ``--set`` takes them: ``{"uav.min_separation": 0}``).
+
+    Parameters
+    ----------
+    source
+        A scenario YAML file, a mapping with the file's sections and keys, or a
+        :class:`Scenario` (its resolved keys are the starting point).
+    overrides
+        Dotted key -> value, applied on top of ``source`` (``{"planner.beta": 50}``).
+        Replacing ``uavs`` or ``targets`` drops the counts ``n_uavs`` / ``n_targets`` of a
+        mapping, so that they follow the new lists.
+    name
+        The label of a mapping in error messages (a file is named by its path, a scenario by
+        its own source).
+
+    Returns
+    -------
+    Scenario
+        Resolved and validated: every key, defaults filled in, SI units.
+
+    Raises
+    ------
+    ScenarioError
+        The file cannot be read or parsed, or a key is unknown, of the wrong type or out of
+        its bounds; the message names the file (or ``name``) and the key path
+        (``uavs[1].speed``).
+    """
     if isinstance(source, Scenario):
         source, name = source.to_dict(), source.source
     if isinstance(source, Mapping):
@@ -54,7 +80,32 @@ def simulate(
 ) -> RunResult:
     """Run ``scene`` (anything :func:`make_scenario` takes) once: the scenario's seed and policy
     unless given. ``progress``: a tqdm bar over the steps. A run that stops early raises
-    :class:`~nbo_casadi.simulation.SimulationError`, whose ``partial`` holds the steps done."""
+    :class:`~nbo_casadi.simulation.SimulationError`, whose ``partial`` holds the steps done.
+
+    Parameters
+    ----------
+    scene
+        A :class:`Scenario`, or anything :func:`make_scenario` takes (without overrides).
+    seed
+        Seed of the run's numpy Generator (default: the scenario's ``seed``).
+    policy
+        A name of :data:`~nbo_casadi.scenario.POLICIES` (default: the scenario's
+        ``policy``).
+    progress
+        Show a tqdm bar over the steps.
+
+    Returns
+    -------
+    RunResult
+        The run's metrics, its per-step log and its plots.
+
+    Raises
+    ------
+    ScenarioError
+        ``scene`` is not a valid scenario.
+    SimulationError
+        The run stopped early; its ``partial`` holds the steps done.
+    """
     sc = scene if isinstance(scene, Scenario) else make_scenario(scene)
     bar = None
     if progress:
@@ -81,7 +132,38 @@ def study(
     ``SeedSequence(seed)``), in ``workers`` processes, written to ``out`` as ``nbo-mc`` writes
     it (and resumed the same way). Returns the per-cell summary rows
     (:func:`nbo_casadi.montecarlo.summarize_cells`); ``plots`` also draws the ECDFs and the
-    paired differences against the first cell."""
+    paired differences against the first cell.
+
+    Parameters
+    ----------
+    scene
+        The study's base scenario: a YAML file, or a scenario or mapping, which is written
+        resolved to ``out/scenario.yaml`` and run from there.
+    grid
+        Dotted key -> list of values (``{"policy": ["greedy", "nbo"]}``; a scalar is one
+        value); every combination is a cell, the last key varying fastest.
+    runs
+        Paired runs per cell.
+    seed
+        The study seed: run i of every cell has child i of ``SeedSequence(seed)``.
+    out
+        The study's folder (``results.jsonl``, the summary, the plots); a study run again in
+        the same folder skips its finished runs.
+    workers
+        Worker processes.
+    common
+        Dotted key -> value applied to every cell.
+    plots
+        Draw the ECDFs and the paired differences against the first cell into ``out``.
+
+    Returns
+    -------
+    list of dict
+        One row per cell, in grid order: ``cell`` (its name), ``runs`` (completed),
+        ``failed``, each metric as ``{"mean", "median", "p90"}`` over the runs
+        (``row["avg_location_error"]["mean"]``), and the cell's timing and separation
+        figures (:func:`nbo_casadi.montecarlo.summarize_cells`).
+    """
     from .montecarlo import (
         Engine,
         expand_grid,

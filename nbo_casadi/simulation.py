@@ -211,6 +211,29 @@ class SimulationError(RuntimeError):
 
 @dataclass
 class RunResult:
+    """One run, as :func:`~nbo_casadi.api.simulate` returns it and ``nbo-solve`` writes it.
+
+    Attributes
+    ----------
+    scenario
+        The scenario as run (resolved).
+    seed
+        The seed of the run's numpy Generator.
+    policy
+        The policy's name.
+    metrics
+        The run's metrics by name (``avg_location_error``, ``avg_comm_cost``,
+        ``avg_gospa``, ...), as in ``results.json``.
+    steps
+        The per-step log, one mapping per step (UAV states, every agent's tracks, every
+        message and every decision): a list, or a :class:`~nbo_casadi.results.StepLog`
+        streamed to disk.
+    wall_time
+        The run's wall-clock seconds.
+    error
+        Why the run stopped early, if it did (else None).
+    """
+
     scenario: Scenario
     seed: int
     policy: str
@@ -227,30 +250,74 @@ class RunResult:
         return results_dict(self)
 
     def save(self, folder: str | Path) -> Path:
-        """Write ``results.json`` into ``folder`` (as ``nbo-solve`` does); returns its path."""
+        """Write ``results.json`` into ``folder`` (as ``nbo-solve`` does); returns its path.
+
+        Parameters
+        ----------
+        folder
+            Where ``results.json`` goes (created if missing).
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         from .results import write_results
 
         return write_results(self, Path(folder) / "results.json")
 
     @property
     def title(self) -> str:
-        """The figures' title: scenario, policy and beta."""
+        """The figures' title (scenario, policy and beta)."""
         return f"{self.scenario.name}: {self.policy}, beta = {self.scenario.beta:g}"
 
     def plot_trajectories(self, path: str | Path) -> Path:
-        """``trajectory.png``: targets and UAV paths (:mod:`nbo_casadi.plots`)."""
+        """``trajectory.png``: targets and UAV paths (:mod:`nbo_casadi.plots`).
+
+        Parameters
+        ----------
+        path
+            The PNG file to write.
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         from .plots import plot_trajectories
 
         return plot_trajectories(self.steps, path, title=self.title)
 
     def plot_report(self, path: str | Path) -> Path:
-        """``report.png``: paths with messages, error, covariance and comm per agent."""
+        """``report.png``: paths with messages, error, covariance and comm per agent.
+
+        Parameters
+        ----------
+        path
+            The PNG file to write.
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         from .plots import plot_report
 
         return plot_report(self.steps, path, self.title, self.scenario.min_separation)
 
     def animate(self, path: str | Path) -> list[Path]:
-        """``trajectory.gif`` (and an mp4 beside it with ffmpeg), one frame per step."""
+        """``trajectory.gif`` (and an mp4 beside it with ffmpeg), one frame per step.
+
+        Parameters
+        ----------
+        path
+            The GIF file to write.
+
+        Returns
+        -------
+        list of Path
+            The files written: the GIF, then the mp4 if ffmpeg made one.
+        """
         from .plots import animate
 
         return animate(self.steps, path, self.title)
