@@ -3,7 +3,8 @@
 Decision x: the joint kinematic controls U_j (2 x H) of every UAV j and, for multiple
 shooting, their states X_j (4 x H) at nodes 1..H (node 0 is the known current state).
 
-Parameters p (everything that changes between solves; the NLP is never rebuilt):
+Parameters p (everything that changes between solves; the NLP is never rebuilt)::
+
     s0        (4, N)        current UAV states
     xi0, P0   (4, M), (4, 4, M)  the agent's own track means and covariances
     hist_pos  (2, N L)      UAV positions at the L steps before now (known history)
@@ -15,12 +16,14 @@ Parameters p (everything that changes between solves; the NLP is never rebuilt):
     no_path   (H,)          1 where the message has no path (cost no_path_cost, no benefit)
     beta      ()            weight of the communication cost
 
-Nominal belief, per target m and plan step k = 0..H-1:
+Nominal belief, per target m and plan step k = 0..H-1::
+
     xi_{k+1} = F xi_k
     P-       = F P F^T + Q
     P+       = update(P-, R(xi_{k+1}, s^j_{k+1}))  for each booked sensor j
     P+       = update(P+, R(xi_{l_k}, s^{g_k}_{l_k}))  if a message (g_k, l_k) is booked
     c_k      = sum_m Tr P+_{m,k+1} + beta alpha D_k,   J = sum_k c_k + sum_m ECTG_m
+
 with D_k the smooth length of the fixed relay path at the planned positions of step k, and
 each used link constrained to stay shorter than d_c (k >= 1; at k = 0 positions are known).
 ECTG_m is the cost-to-go after the horizon (:mod:`nbo_casadi.cost_to_go`; 0 and absent from
@@ -96,7 +99,25 @@ CommSequence = tuple[CommDecision, ...]
 
 @dataclass(frozen=True)
 class ProblemStructure:
-    """What fixes the NLP's shape: counts of UAVs, targets, horizon and history."""
+    """What fixes the NLP's shape: counts of UAVs, targets, horizon and history.
+
+    Attributes
+    ----------
+    n_uavs
+        N, the planned UAVs.
+    n_targets
+        M, the targets.
+    horizon
+        H, the plan's steps.
+    history
+        L, how many steps back an observation may be sent.
+    own_sensor_only
+        The agent frame of a decentralized plan: UAV 0 is the planning agent and the only
+        sensor booked, structurally (the other sensors' updates are left out of the graph).
+    n_obstacles
+        K, other UAVs the plan keeps clear of without planning them (greedy: N - 1), by
+        their committed backup disks; only with a minimum separation.
+    """
 
     n_uavs: int
     n_targets: int
@@ -196,7 +217,47 @@ class SolveResult:
 
 @dataclass
 class NBOProblem:
-    """A built NBO NLP: the IPOPT solver and the functions to inspect and re-evaluate it."""
+    """A built NBO NLP: the IPOPT solver and the functions to inspect and re-evaluate it.
+
+    Made by :func:`build_problem`; one serves every step and comm candidate of its
+    structure, everything that changes being a parameter.
+
+    Attributes
+    ----------
+    structure
+        The shape it was built for.
+    scenario
+        The model it was built from (the keys that shape the NLP).
+    solver
+        The IPOPT solver, ``solver(x0=..., p=..., lbx=..., ubx=..., lbg=..., ubg=...)``.
+    cost_terms
+        (x, p) -> (trace (M, H), comm (1, H), cost-to-go (M,)).
+    node_positions
+        (x, p) -> (2, N (H+1)) UAV positions at the plan nodes, column n N + j.
+    x_groups
+        Group name -> slice ``(start, stop)`` of the decision variables (``controls[0]``,
+        ``states[0]``, ...).
+    p_groups
+        The same for the parameters (``s0``, ``P0``, ``comm_w``, ...).
+    g_groups
+        The same for the constraints (``dynamics``, ``link_length``, ...).
+    lbx, ubx
+        The bounds of the decision variables.
+    lbg, ubg
+        The bounds of the constraints.
+    nlp
+        The NLP's symbolic ``x``, ``p``, ``f``, ``g``.
+    options
+        The options the solver was built with.
+    objective_fn
+        (x, p) -> J, the nested cost (the lifted NLP's ``f`` is not J).
+    lifted_value
+        (x, p) -> z, the lifted variables implied by plan x.
+    separation_fn
+        (x, p) -> the separation rows' values at plan x (None with ``min_separation`` 0).
+    warm_solver
+        The same NLP under ``WARM_START_OPTIONS`` (None with ``solver.warm_start`` false).
+    """
 
     structure: ProblemStructure
     scenario: Scenario
@@ -229,8 +290,8 @@ class NBOProblem:
 
     @property
     def n_x(self) -> int:
-        """Length of a plan's decision vector x: controls and states of every UAV (the NLP's
-        lifted variables and separation slacks come after it)."""
+        """Length of a plan's decision vector x, the controls and states of every UAV (the
+        NLP's lifted variables and separation slacks come after it)."""
         plan = ("controls[", "states[")
         return max(b for name, (_, b) in self.x_groups.items() if name.startswith(plan))
 
@@ -784,7 +845,23 @@ def _cached_build(model_key: tuple, scenario: Scenario, structure: ProblemStruct
 
 
 def build_problem(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
-    """The NBO NLP for this model and structure, built once per process and reused."""
+    """The NBO NLP for this model and structure, built once per process and reused.
+
+    Parameters
+    ----------
+    scenario
+        The model. Run-specific values (name, seed, steps, beta, the start states, the
+        policy and search, ...) are stripped before the build, so that scenarios with the
+        same model share one build.
+    structure
+        N, M, H, L, the frame and the obstacles.
+
+    Returns
+    -------
+    NBOProblem
+        The built problem: the same object for the same model and structure within a
+        process (a cache of the last 32 builds).
+    """
     model = _model_only(scenario, messages=structure.n_uavs > 1)
     return _cached_build(model.model_key(), model, structure)
 

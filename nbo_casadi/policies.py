@@ -312,7 +312,7 @@ def centralized_planner(scenario: Scenario) -> Planner:
     return Planner("centralized", plan, fuse_all=True)
 
 
-# name (scenario.POLICIES, the policy key's choices) -> the planner's factory
+#: name (scenario.POLICIES, the policy key's choices) -> the planner's factory
 PLANNERS: dict[str, Callable[[Scenario], Planner]] = {
     "nbo": nbo_planner,
     "greedy": greedy_planner,
@@ -322,7 +322,26 @@ PLANNERS: dict[str, Callable[[Scenario], Planner]] = {
 
 
 def make_planner(scenario: Scenario, name: str | None = None) -> Planner:
-    """The planner of policy ``name`` (default: the scenario's) for this scenario."""
+    """The planner of policy ``name`` (default: the scenario's) for this scenario.
+
+    Parameters
+    ----------
+    scenario
+        The scenario the planner plans for (its NLPs are built here).
+    name
+        A key of :data:`PLANNERS` (default: the scenario's ``policy``).
+
+    Returns
+    -------
+    Planner
+        The policy instantiated: ``planner.plan(view)`` maps an :class:`AgentView` to a
+        :class:`Decision`.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a policy of :data:`PLANNERS`.
+    """
     name = name or scenario.policy
     if name not in PLANNERS:
         raise ValueError(f"policy '{name}' is not implemented (available: {', '.join(POLICIES)})")

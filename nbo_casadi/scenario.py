@@ -117,7 +117,8 @@ def key(path: str, type_: type, default: Any, doc: str, **spec: Any) -> Any:
     return field(default=value, metadata={"key": k})
 
 
-POLICIES = ("nbo", "greedy", "fixed", "centralized")  # nbo_casadi.policies.PLANNERS
+#: the policy names, the choices of the ``policy`` key (nbo_casadi.policies.PLANNERS)
+POLICIES = ("nbo", "greedy", "fixed", "centralized")
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
@@ -373,7 +374,7 @@ class Scenario:
 
     @property
     def booked_share(self) -> float:
-        """The share of each message's update the planner books: 1 - p when delay-aware."""
+        """The share of each message's update the planner books (1 - p when delay-aware)."""
         return 1.0 - self.loss_probability if self.delay_aware else 1.0
 
     def model_key(self) -> tuple:

@@ -162,7 +162,7 @@ def warm_start_applies(
     problem: NBOProblem, x_parent: np.ndarray, p_parent: np.ndarray, p: np.ndarray
 ) -> bool:
     """True when a candidate with parameters p is near the solved parent (x*, p_parent):
-    J(x*, p) - J(x*, p_parent) <= WARM_START_MAX_RISE |J(x*, p_parent)|. A candidate that
+    ``J(x*, p) - J(x*, p_parent) <= WARM_START_MAX_RISE |J(x*, p_parent)|``. A candidate that
     costs less at the parent's point (its messages inform the same trajectory) is refined
     from there; one that costs much more (e.g. many messages at a high beta, whose optimum
     has the UAVs close in to make the messages cheap) has its optimum far away,
@@ -233,7 +233,29 @@ def exhaustive_search(
     """Enumerate every comm sequence of ``agent`` and keep the cheapest (exact reference).
 
     A decentralized plan (only the agent's own sensor booked) is solved in the agent frame
-    (:class:`AgentFrame`): the same NLPs with the UAVs relabelled, ~1.6x cheaper."""
+    (:class:`AgentFrame`): the same NLPs with the UAVs relabelled, ~1.6x cheaper.
+
+    Parameters
+    ----------
+    problem
+        The agent's NLP in world numbering (:func:`~nbo_casadi.nbo.build_problem`).
+    inputs
+        What the agent plans from (its tracks, the UAV states, beta, the booked sensors).
+    agent
+        The planning agent's UAV index.
+    step
+        The simulation step: which past observations a message may carry.
+    x_guess
+        The warm start, a plan vector of ``problem`` (the shifted previous plan).
+    keep_all
+        Also keep every solved sequence with its true cost in ``Plan.candidates``.
+
+    Returns
+    -------
+    Plan
+        The plan with the lowest true cost, in world numbering, or
+        :meth:`Plan.all_failed` when no NLP solve succeeded.
+    """
     if AgentFrame.applies(problem, inputs, agent):
         frame = AgentFrame(problem, inputs, agent)
         sequences = comm_sequences(0, frame.problem.structure, step)
@@ -390,6 +412,8 @@ class SequenceScorer:
         self.base = problem.pack_params(inputs, CommParams.none(st))
         self.penalty = problem.separation_penalty(self.x, self.base)
         positions = problem.positions(self.x, self.base)
+        #: the comm decisions a sequence may take at each plan step, None (silent) first,
+        #: then (g, lag) for every other UAV g and lag whose observation exists
         self.options = [comm_options(agent, N, L, step, k) for k in range(H)]
         paths = plan_paths(positions, sc.comm_range, agent)
         # the parameter change each single decision makes, through the one encoding
@@ -507,13 +531,43 @@ def fast_search(
        within ``explore_margin`` (2 %) of its cost there.
     4. When every solve failed: the silent plan from ``x_guess`` (if not solved yet), then
        from the backup-circle plan (:func:`backup_start`).
+
     The lowest true cost found wins: a solved candidate, or a sequence scored on a solved
     trajectory, flown on that trajectory (a pick the budget left unsolved still counts at
     its parent's kinematics). Every NLP has the relay paths fixed at the guess positions, as
     in :func:`exhaustive_search`. The seed is solved from ``x_guess``; every later candidate
     from the primal-dual solution of the candidate whose trajectory proposed it when that is
     near (:func:`warm_start_applies`), else from ``x_guess`` (``solver.warm_start`` off: all
-    from ``x_guess``)."""
+    from ``x_guess``).
+
+    Parameters
+    ----------
+    problem
+        The agent's NLP in world numbering (:func:`~nbo_casadi.nbo.build_problem`); a
+        decentralized plan is searched in the agent frame (:class:`AgentFrame`).
+    inputs
+        What the agent plans from (its tracks, the UAV states, beta, the booked sensors).
+    agent
+        The planning agent's UAV index.
+    step
+        The simulation step: which past observations a message may carry.
+    x_guess
+        The warm start, a plan vector of ``problem`` (the shifted previous plan).
+    keep_all
+        Also keep every solved sequence with its true cost in ``Plan.candidates``.
+    max_solves
+        NLPs solved at most (``planner.max_solves``), before the fallbacks of step 4.
+    explore_margin
+        How close to the incumbent's cost, relatively, a runner-up must be to be solved
+        with the budget left.
+
+    Returns
+    -------
+    Plan
+        The plan with the lowest true cost found, in world numbering, with the numbers of
+        NLP solves, failures, IPOPT iterations and sequences scored without an NLP; or
+        :meth:`Plan.all_failed` when no solve succeeded.
+    """
     start = time.perf_counter()
     frame = (
         AgentFrame(problem, inputs, agent) if AgentFrame.applies(problem, inputs, agent) else None
