@@ -1,4 +1,7 @@
-"""A scene built in Python: four UAVs crossing over two targets, under two policies.
+"""A scene built in Python: four UAVs crossing over two targets, under two policies
+=================================================================================
+
+From a checkout::
 
     python examples/custom_scene.py [--steps 20] [--out out/examples/custom]
 
@@ -18,6 +21,11 @@ import nbo_casadi as nbo
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# %%
+# The scene is a mapping with the sections and keys of a scenario file: the two-UAV file's,
+# with its own UAVs and targets. :func:`nbo_casadi.make_scenario` validates it as it would
+# the file, so a bad value raises :class:`nbo_casadi.ScenarioError` naming the key.
+
 
 def crossing_scene(steps: int) -> dict:
     """Four UAVs on a 500 m square, each heading across it, and two slow targets inside."""
@@ -35,6 +43,13 @@ def crossing_scene(steps: int) -> dict:
         {"x": 60.0, "y": 0.0, "vx": 2.0, "vy": -2.0},
     ]
     return data
+
+
+# %%
+# Both policies fly the same seed, so the targets and the sensor noise are the same; the
+# table is their metrics side by side, and each run writes its ``results.json`` and
+# ``report.png`` (the paths with every message drawn, and each agent's error, covariance and
+# comm cost against time).
 
 
 def main(argv=None) -> int:
@@ -58,4 +73,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

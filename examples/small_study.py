@@ -1,4 +1,7 @@
-"""A small Monte Carlo study from Python: nbo against greedy and fixed on paired seeds.
+"""A small Monte Carlo study from Python: nbo against greedy and fixed on paired seeds
+===================================================================================
+
+From a checkout::
 
     python examples/small_study.py [--runs 4] [--steps 15] [--out out/examples/study]
 
@@ -15,6 +18,11 @@ from pathlib import Path
 import nbo_casadi as nbo
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# %%
+# :func:`nbo_casadi.study` takes a grid of dotted keys (every combination a cell) and runs
+# ``runs`` paired runs per cell in ``workers`` processes, writing the folder ``nbo-mc``
+# writes (a study run again resumes). It returns one summary row per cell.
 
 
 def main(argv=None) -> int:
@@ -42,4 +50,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()
