@@ -72,6 +72,7 @@ _EXTERNAL = (
     r"Sequence|Mapping|Iterable|Iterator|Path|pathlib\..*|collections\.abc\..*|typing\..*|"
     r"np\..*|numpy\..*|ca\..*|casadi\..*|optional)"
 )
+nitpicky = True  # as -n: the plain build command checks them too (CI)
 nitpick_ignore_regex = [(r"py:(class|obj|data)", _EXTERNAL)]
 
 # ----- the gallery (sphinx-gallery over examples/) ---------------------------------------------
