@@ -52,7 +52,7 @@ import numpy as np
 
 from . import loiter
 from .backend import column, ops
-from .kinematics import uav_step_clipped
+from .kinematics import flown_step, uav_step_clipped
 
 # m: a committed pair counts as certified down to this margin (the backup's recomputed disk
 # differs from the committed one by rounding only); a proposal needs margin >= 0
@@ -120,9 +120,75 @@ def backup_control(side: int, scenario, state=None, disk=None) -> np.ndarray:
     return np.array([0.0, loiter.aim_bank(state, np.ravel(centre), circle, side, scenario)])
 
 
-def disks_of(states: np.ndarray, sides, scenario) -> list:
-    """Every UAV's backup disk from its state and side."""
-    return [backup_disk(s, side, scenario) for s, side in zip(states, sides, strict=True)]
+def lagged(scenario) -> bool:
+    """Whether the protocol flies the autopilot's known lags (``uav.bank_time_constant``,
+    ``uav.speed_time_constant``) in calm air: next states by
+    :func:`nbo_casadi.kinematics.flown_step`, disks by :func:`flown_backup_disk`."""
+    lags = scenario.bank_time_constant > 0 or scenario.speed_time_constant > 0
+    return lags and scenario.robust_separation and not robust(scenario)
+
+
+def start_autopilot(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(flown banks, speed references) at the start: wings level, holding each speed."""
+    states = np.asarray(states, float)
+    return np.zeros(len(states)), states[:, 2].copy()
+
+
+LAG_SETTLED = 1e-12  # rad and m/s: a lag this close to its command counts as settled
+MAX_LAG_STEPS = 5000
+
+
+def flown_backup_disk(state, side: int, scenario, bank: float, speed_ref: float):
+    """(c, r): a disk holding the whole backup flight of a UAV whose autopilot lags, from
+    ``state`` with flown ``bank`` and ``speed_ref``. The backup command (0, side phi_max)
+    is rolled out by flown_step until bank and speed have settled; from there the UAV flies
+    the calm polygon of its state, on the circle of :func:`backup_disk`. c is that circle's
+    centre, r the farthest rolled-out position from c (at least its radius), plus 1e-6 m."""
+    sc = scenario
+    command = np.array([0.0, side * sc.phi_max])
+    s, b, ref = np.asarray(state, float), float(bank), float(speed_ref)
+    positions = [s[0:2]]
+    for _ in range(MAX_LAG_STEPS):
+        if abs(b - command[1]) <= LAG_SETTLED and abs(s[2] - ref) <= LAG_SETTLED:
+            break
+        s, b, ref = flown_step(s, command, sc, None, b, ref)
+        positions.append(s[0:2])
+    else:
+        raise ValueError(f"the backup's lags did not settle in {MAX_LAG_STEPS} steps")
+    centre, rho = backup_disk(s, side, sc)
+    far = max(float(np.hypot(*(p - np.ravel(centre)))) for p in positions)
+    return centre, max(rho, far) + 1e-6
+
+
+def protocol_disk(state, side: int, scenario, autopilot=None, i: int = 0):
+    """The disk the protocol holds UAV ``i`` to from ``state``: :func:`flown_backup_disk`
+    with its flown bank and speed reference (``autopilot``, (banks, speed refs)) when the
+    lags are flown, else :func:`backup_disk`."""
+    if autopilot is None or not lagged(scenario):
+        return backup_disk(state, side, scenario)
+    return flown_backup_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
+
+
+def protocol_step(state, control, scenario, autopilot=None, i: int = 0):
+    """(next state, the autopilot after it) of UAV ``i`` under ``control``: the exact
+    flown_step where the lags are flown (calm air), else uav_step_clipped."""
+    sc = scenario
+    if autopilot is None or not lagged(sc):
+        return uav_step_clipped(state, control, sc.T, sc.g, sc.v_min, sc.v_max), autopilot
+    nxt, bank, ref = flown_step(state, control, sc, None, autopilot[0][i], autopilot[1][i])
+    banks, refs = np.array(autopilot[0], float), np.array(autopilot[1], float)
+    banks[i], refs[i] = bank, ref
+    return nxt, (banks, refs)
+
+
+def disks_of(states: np.ndarray, sides, scenario, autopilot=None) -> list:
+    """Every UAV's backup disk from its state and side (and autopilot: protocol_disk)."""
+    if autopilot is None and lagged(scenario):
+        autopilot = start_autopilot(states)
+    return [
+        protocol_disk(s, side, scenario, autopilot, i)
+        for i, (s, side) in enumerate(zip(states, sides, strict=True))
+    ]
 
 
 def centre_uncertainty(scenario) -> float:
@@ -200,26 +266,28 @@ def propose(
     scenario,
     backup_reason: str | None = None,
     disks: list | None = None,
+    autopilot=None,
 ) -> Proposal:
     """Step 1 of the protocol (module docstring) for ``agent``'s planned ``control``: the
     side whose disk at the next state has the larger least margin against the certified
     partners' committed disks (``disks``; default: from the states and sides; the committed
     side on a tie), if that margin is >= b T (0 in calm air); else the backup.
-    ``backup_reason`` set: the planner has no plan, propose the backup."""
+    ``backup_reason`` set: the planner has no plan, propose the backup. ``autopilot``:
+    every UAV's (flown bank, speed reference) where the lags are flown (:func:`lagged`)."""
     sc = scenario
     states = np.asarray(states, float)
-    disks = disks_of(states, sides, sc) if disks is None else disks
+    disks = disks_of(states, sides, sc, autopilot) if disks is None else disks
     own_side = int(sides[agent])
     own_backup = backup_control(own_side, sc, states[agent], disks[agent])
     if backup_reason is not None:
         return Proposal(agent, own_backup, own_side, True, backup_reason)
-    nxt = uav_step_clipped(states[agent], control, sc.T, sc.g, sc.v_min, sc.v_max)
+    nxt, after = protocol_step(states[agent], control, sc, autopilot, agent)
     pairs = certified(states, sides, sc, disks)
     partner_disks = [disks[j] for j in range(len(states)) if j != agent and pairs[agent, j]]
     need = centre_uncertainty(sc)
     best_side, best = own_side, -np.inf
     for side in (own_side, -own_side):
-        disk = backup_disk(nxt, side, sc)
+        disk = protocol_disk(nxt, side, sc, after, agent)
         least = min((disk_margin(disk, d, sc.min_separation) for d in partner_disks), default=0.0)
         if partner_disks:
             least -= need
@@ -252,6 +320,7 @@ def accepted(
     scenario,
     step,
     disks: list | None = None,
+    autopilot=None,
 ) -> tuple[np.ndarray, int, float, str | None]:
     """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (control,
     side, t, why). In the step's :func:`priority` order each agent's final disk is settled
@@ -262,10 +331,11 @@ def accepted(
     partner's disk was in the way). ``disks``: the committed disks (default: from the states
     and sides). Under a gust bound a disk reached by a control is known to b T, so a
     candidate needs a margin of b T against a committed disk and 2 b T against another
-    reached one. Every agent computes the same answers, from the same broadcast data."""
+    reached one. ``autopilot``: as in :func:`propose`. Every agent computes the same
+    answers, from the same broadcast data."""
     sc = scenario
     states = np.asarray(states, float)
-    committed = disks_of(states, sides, sc) if disks is None else disks
+    committed = disks_of(states, sides, sc, autopilot) if disks is None else disks
     pairs = certified(states, sides, sc, committed)
     final = list(committed)
     known_to = [0.0] * len(states)  # how well each final disk is known: 0 or b T
@@ -279,9 +349,9 @@ def accepted(
             clash = None
             for t in BLENDS:
                 control = base + t * (np.asarray(prop.control, float) - base)
-                nxt = uav_step_clipped(states[i], control, sc.T, sc.g, sc.v_min, sc.v_max)
+                nxt, after = protocol_step(states[i], control, sc, autopilot, i)
                 for side in (prop.side, -prop.side):
-                    disk = backup_disk(nxt, side, sc)
+                    disk = protocol_disk(nxt, side, sc, after, i)
                     clash = next(
                         (
                             j

@@ -58,9 +58,11 @@ class AgentView:
     # this agent's own beta when it keeps a comm budget (nbo_casadi.budget); None: the
     # scenario's planner.beta
     beta: float | None = None
-    # every UAV's committed backup disk (centre, radius) under a gust bound (the same free
-    # broadcast); None: each is the disk of its state and side
+    # every UAV's committed backup disk (centre, radius) under a gust bound or with lags
+    # (the same free broadcast); None: each is the disk of its state and side
     backup_disks: list | None = None
+    # every UAV's (flown bank, speed reference) with autopilot lags (the same broadcast)
+    autopilot: tuple | None = None
 
 
 @dataclass
@@ -150,6 +152,7 @@ def decide(
             sc,
             None if result.success else "no solve succeeded",
             view.backup_disks,
+            view.autopilot,
         )
         out.control, out.side, out.backup = proposal.control, proposal.side, proposal.reason
         out.blend = 0.0 if proposal.backup else 1.0

@@ -186,8 +186,8 @@ class Scenario:
     )  # fmt: skip
     robust_separation: bool = key(
         "planner.robust_separation", bool, True,
-        "keep the separation for gusts up to wind.gust_bound (false: the calm-air backups and "
-        "margins, to measure what the robust ones buy)",
+        "keep the separation for gusts up to wind.gust_bound, or for the autopilot's lags "
+        "(false: the calm, lag-free backups and margins, to measure what the robust ones buy)",
         model=True,
     )  # fmt: skip
     comm_budget: float = key(

@@ -147,6 +147,7 @@ def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView
         None if world.backup_sides is None else world.backup_sides.copy(),
         None if agent.budget is None else agent.budget.beta,
         None if world.backup_disks is None else list(world.backup_disks),
+        autopilot(world),
     )
 
 
@@ -363,7 +364,7 @@ def start(
     world = World(np.array(s.uav_states, float), truth, deque(maxlen=max(s.history, 1)))
     if s.min_separation > 0 and s.n_uavs > 1:
         world.backup_sides = backup.initial_sides(world.uav_states, s)
-        if backup.robust(s):
+        if backup.robust(s) or backup.lagged(s):  # committed disks, kept while in backup
             world.backup_disks = backup.disks_of(world.uav_states, world.backup_sides, s)
     if s.gust_std > 0:  # drawn only then: without gusts the run's draws are as before
         world.gusts = wind.gust_start(s.n_uavs, s.gust_std, rng)
@@ -430,6 +431,14 @@ def sense_and_track(state: RunState) -> list[Observation]:
 def in_air_mass(scenario: Scenario) -> bool:
     """Whether the planners and the backup protocol work in the air mass of the mean wind."""
     return scenario.wind_aware and any(scenario.wind)
+
+
+def autopilot(world: World) -> tuple[np.ndarray, np.ndarray] | None:
+    """Every UAV's (flown bank, speed reference), the free broadcast beside the states;
+    None without lags."""
+    if world.banks is None:
+        return None
+    return world.banks.copy(), world.speed_refs.copy()
 
 
 def protocol_states(scenario: Scenario, states: np.ndarray, step: int) -> np.ndarray:
@@ -579,8 +588,9 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         world.backup_sides = np.array([d.side for d in decisions], int)
         if world.backup_disks is not None:  # a backup keeps its disk; a control's is new
             reached = protocol_states(s, next_states, k + 1)
+            pilot = autopilot(world)  # as flown into k + 1 (fly has moved it)
             world.backup_disks = [
-                disk if d.blend == 0.0 else backup.backup_disk(reached[i], d.side, s)
+                disk if d.blend == 0.0 else backup.protocol_disk(reached[i], d.side, s, pilot, i)
                 for i, (disk, d) in enumerate(zip(world.backup_disks, decisions, strict=True))
             ]
             record["backup_disks"] = [[*np.ravel(c).tolist(), r] for c, r in world.backup_disks]
@@ -620,7 +630,14 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
     states = protocol_states(s, world.uav_states, state.step)
     for i, d in enumerate(decisions):
         control, side, t, why = backup.accepted(
-            i, proposals, states, world.backup_sides, s, state.step, world.backup_disks
+            i,
+            proposals,
+            states,
+            world.backup_sides,
+            s,
+            state.step,
+            world.backup_disks,
+            autopilot(world),
         )
         d.control, d.side, d.blend, d.backup = control, side, t, why
 

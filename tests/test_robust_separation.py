@@ -139,19 +139,20 @@ def _stress_scenes(count: int):
 
 
 DISTURBED_SLICE = 12  # the stress set's first scenes: each kind three times, N = 2..4
-WORLDS = {  # each scene's world, in turn: the adversary, and wind with it
+WORLDS = {  # each scene's world, in turn: the adversary, wind with it, and the lags
     0: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0},
     1: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 2.0, "wind.velocity": [9.0, -5.0]},
     2: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.5, "wind.velocity": [-12.0, 0.0]},
+    3: {"uav.bank_time_constant": 1.0, "uav.speed_time_constant": 1.5, "wind.velocity": [5.0, 5.0]},
 }
 
 
 @pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
 def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_uav, policy):
     """The stress set's head-on, overtaking, converging and random starts in a mean wind of
-    up to 12 m/s, every UAV pushed toward its nearest neighbour at the bound every step: no
-    step of a start recoverable under the robust disks comes closer than s, by the distances
-    recomputed from the logged states."""
+    up to 12 m/s, every UAV pushed toward its nearest neighbour at the bound every step, or
+    flown with bank and speed lags: no step of a start recoverable under the robust disks
+    comes closer than s, by the distances recomputed from the logged states."""
     recovered = 0
     for n, (name, spec) in enumerate(_stress_scenes(DISTURBED_SLICE)):
         data = two_uav.to_dict()
@@ -159,7 +160,7 @@ def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_ua
         data["planner"].update(spec["planner"], horizon=3, history=0, search="fast")
         data["uav"]["min_separation"] = S
         del data["n_uavs"], data["n_targets"]
-        sc = parse_scenario(data, f"disturbed {name}", WORLDS[n % 3])
+        sc = parse_scenario(data, f"disturbed {name}", WORLDS[n % len(WORLDS)])
         result = run(sc)
         if not result.metrics["recoverable_start"]:
             continue
@@ -175,3 +176,50 @@ def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_ua
                     t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
                     assert np.linalg.norm(r0 + t * d) >= S - 1e-6, (name, a["step"], i, j)
     assert recovered >= 8
+
+
+def test_the_lagged_backup_disk_holds_the_whole_backup_flight(two_uav):
+    """From any flown bank and speed reference, the backup command flown with the lags for
+    400 steps (long after they settle) never leaves the disk."""
+    from nbo_casadi.kinematics import flown_step
+
+    rng = np.random.default_rng(7)
+    for tau_phi, tau_v in ((0.5, 0.0), (2.0, 0.0), (0.0, 2.0), (1.5, 1.0)):
+        sc = replace(
+            two_uav,
+            **{
+                "uav.min_separation": S,
+                "uav.bank_time_constant": tau_phi,
+                "uav.speed_time_constant": tau_v,
+            },
+        )
+        assert backup.lagged(sc)
+        for _ in range(12):
+            s = np.array([*rng.normal(0, 100, 2), rng.uniform(sc.v_min, sc.v_max), rng.normal()])
+            bank, ref = rng.uniform(-sc.phi_max, sc.phi_max), rng.uniform(sc.v_min, sc.v_max)
+            side = int(rng.choice([1, -1]))
+            centre, radius = backup.flown_backup_disk(s, side, sc, bank, ref)
+            assert radius >= backup.backup_radius(ref, sc) - 1e-6
+            for _ in range(400):
+                s, bank, ref = flown_step(s, [0.0, side * sc.phi_max], sc, None, bank, ref)
+                assert np.linalg.norm(s[0:2] - np.ravel(centre)) <= radius
+
+
+def test_with_bank_lag_the_lag_aware_protocol_keeps_s_and_the_lag_free_one_does_not(three_uav):
+    """three_uav with a 0.5 s bank lag: the protocol that flies the known lag keeps every
+    step s apart (recomputed from the logged states); the lag-free one comes within 6 m."""
+    lag = {"uav.bank_time_constant": 0.5, "seed": 5, "steps": 14, "uav.min_separation": S}
+    aware = run(replace(three_uav, **lag))
+    assert aware.metrics["separation_violations"] == 0
+    assert aware.metrics["uncertified_steps"] == 0
+    steps = list(aware.steps)
+    for a, b in zip(steps, steps[1:], strict=False):
+        p0, p1 = np.array(a["uavs"])[:, 0:2], np.array(b["uavs"])[:, 0:2]
+        for i in range(len(p0)):
+            for j in range(i + 1, len(p0)):
+                r0, r1 = p0[i] - p0[j], p1[i] - p1[j]
+                d = r1 - r0
+                t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
+                assert np.linalg.norm(r0 + t * d) >= S - 1e-6
+    free = run(replace(three_uav, **lag, **{"planner.robust_separation": False}))
+    assert free.metrics["min_uav_distance_between_steps"] < S
