@@ -2,6 +2,7 @@
 
     python tools/stress_separation.py                       # 200 scenes x 4 policies
     python tools/stress_separation.py --scenes 20 --steps 8 --workers 2 --json stress.json
+    python tools/stress_separation.py --scenes 60 --world calm wind gusts lags mixed adversarial
 
 Scenes (:func:`stress_scenes`, deterministic in ``--seed``), cycling through the kinds:
 - ``head_on_<angle>``: two UAVs aimed at one meeting point, arriving together, at closing
@@ -16,6 +17,42 @@ committed sides make every pair's backup disks s apart (``nbo_casadi.backup.reco
 only there is the separation guaranteed, and the summary counts violations apart for the
 recoverable and the other starts. A violation is a step whose UAVs come closer than s, at
 the step or on the straight flight to the next (the simulator's ``separation_violated``).
+
+Worlds (``--world``, one or more families; :func:`world_draws`). Every scene is flown in
+each family given, under every policy; a family's disturbance is drawn per scene from a
+generator seeded by ``--seed`` and the family, so it does not depend on the other families
+given, and the first n scenes draw alike whatever ``--scenes``:
+- ``calm`` (the default): the planner's own model, as the separation protocol assumes;
+- ``wind``: a mean wind ``wind.velocity`` of speed uniform in 0-15 m/s from a uniform
+  direction. The wind-aware planner plans, and the protocol settles, in the air mass, and
+  every UAV drifts alike, so the guarantee still holds;
+- ``gusts``: first-order Gauss-Markov gusts per UAV, ``wind.gust_std`` uniform in 0-3 m/s,
+  ``wind.gust_time`` 10 s;
+- ``lags``: ``uav.bank_time_constant`` and ``uav.speed_time_constant`` each uniform in 0-2 s;
+- ``mixed``: a wind, gusts and lags as above, drawn together;
+- ``adversarial``: ``wind.gust_model: toward-nearest`` at ``wind.gust_bound`` b
+  (``--gust-bound``, default 1 m/s): every step each UAV is pushed at b toward its nearest
+  other UAV. Nothing is drawn.
+The protocol's margins assume the exact model; nothing in it (``wind.gust_bound``
+included) is changed here, so gusts, lags and the adversary measure the nominal protocol
+off its model. Each disturbed row carries its family (``world``) and its drawn keys
+(``disturbance``); every row with a step closer than s is followed by the ``nbo-solve``
+command (run from the repository root) that flies it again, also in its row (``rerun``).
+With the default ``--world calm`` the output is what it was before worlds existed: no
+world column, rows, summary and JSON as before.
+
+The summary. Per policy and start class (per world when ``--world`` names another family):
+scenes, scenes with a violation, the least distance, the shares of decisions that flew the
+backup circle or a blend toward it. Then, with worlds, one line per family: its scenes;
+its pair-steps (every UAV pair at every step, over the runs of every policy); the steps
+closer than s on recoverable and on other starts; the least distance (every start); and
+the rate of recoverable pair-steps closer than s, with for the families that fly
+Gauss-Markov gusts (``gusts``, ``mixed``) its 95 % Clopper-Pearson interval (exact, from
+``scipy.stats.beta``). The interval takes the pair-steps for independent trials; those of
+one run are not (one scene, one gust history), so read it as a lower bound on the
+uncertainty. Last, per family, the scene kinds the violations come from. The exit code is 1
+when a recoverable start came closer than s in a world where the separation is guaranteed
+(``calm``, ``wind``), else 0.
 """
 
 from __future__ import annotations
@@ -25,6 +62,7 @@ import functools
 import json
 import math
 import os
+import shlex
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -39,13 +77,23 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("NBO_COMPILE", "0")
 
 from nbo_casadi.backup import recoverable  # noqa: E402
+from nbo_casadi.metrics import summarize as run_metrics  # noqa: E402
 from nbo_casadi.scenario import POLICIES, load_scenario, parse_scenario  # noqa: E402
-from nbo_casadi.simulation import SimulationError, run  # noqa: E402
+from nbo_casadi.separation import closest_point  # noqa: E402
+from nbo_casadi.simulation import SEPARATION_TOL, advance, start  # noqa: E402
 
 CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
 ECTGS = ("none", "team", "own")
 KINDS = ("head_on", "overtake", "converge", "random")
+WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial")
+GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rate with its CI
+GUARANTEED = ("calm", "wind")  # the families the separation is guaranteed in
+WIND_MAX = 15.0  # m/s: the largest mean wind drawn
+GUST_STD_MAX = 3.0  # m/s: the largest gust std drawn
+GUST_TIME = 10.0  # s: the gusts' correlation time
+LAG_MAX = 2.0  # s: the largest bank or speed time constant drawn
+SCENARIO_FILE = "scenarios/two_uav.yaml"  # the model of every scene, from the repository root
 
 
 def _uav(x, y, speed, heading):
@@ -60,7 +108,7 @@ def _target(x, y, vx=0.0, vy=0.0):
 @functools.cache
 def _model():
     """The shipped two_uav model the scenes run on (read once)."""
-    return load_scenario(ROOT / "scenarios" / "two_uav.yaml")
+    return load_scenario(ROOT / SCENARIO_FILE)
 
 
 def _recoverable(uavs: list[dict]) -> bool:
@@ -131,27 +179,117 @@ def stress_scenes(count: int, seed: int = 0, max_uavs: int = 8) -> list[tuple[st
     return out
 
 
-def scene_scenario(name: str, spec: dict, policy: str, steps: int, horizon: int):
-    """The shipped two_uav model (25 m separation) with the scene's UAVs and targets."""
+def world_draws(family: str, count: int, seed: int = 0, gust_bound: float = 1.0) -> list[dict]:
+    """The disturbance of each of ``count`` scenes in ``family`` (module docstring): dotted
+    scenario keys and their values, drawn from a generator of ``seed`` and the family (values
+    rounded to 1e-3, so a re-run's ``--set`` is exact and short)."""
+    if family not in WORLDS:
+        raise ValueError(f"unknown world {family!r} (known: {', '.join(WORLDS)})")
+    if family == "calm":
+        return [{} for _ in range(count)]
+    if family == "adversarial":
+        return [
+            {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound)}
+            for _ in range(count)
+        ]
+    rng = np.random.default_rng([seed, WORLDS.index(family)])
+    out = []
+    for _ in range(count):
+        d = {}
+        if family in ("wind", "mixed"):
+            speed, direction = rng.uniform(0.0, WIND_MAX), rng.uniform(0.0, 2 * np.pi)
+            d["wind.velocity"] = [
+                round(float(speed * np.cos(direction)), 3),
+                round(float(speed * np.sin(direction)), 3),
+            ]
+        if family in ("gusts", "mixed"):
+            d["wind.gust_std"] = round(float(rng.uniform(0.0, GUST_STD_MAX)), 3)
+            d["wind.gust_time"] = GUST_TIME
+        if family in ("lags", "mixed"):
+            d["uav.bank_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
+            d["uav.speed_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
+        out.append(d)
+    return out
+
+
+def scene_overrides(spec: dict, horizon: int, disturbance: dict | None = None) -> dict:
+    """The dotted keys a scene sets on the shipped model: its UAVs and targets, planner and
+    disturbance."""
+    return {
+        "planner.horizon": horizon,
+        "planner.history": 0,
+        "planner.search": "fast",
+        **{f"planner.{k}": v for k, v in spec["planner"].items()},
+        "n_uavs": len(spec["uavs"]),
+        "n_targets": len(spec["targets"]),
+        "uavs": spec["uavs"],
+        "targets": spec["targets"],
+        **(disturbance or {}),
+    }
+
+
+def scene_scenario(
+    name: str, spec: dict, policy: str, steps: int, horizon: int, disturbance: dict | None = None
+):
+    """The shipped two_uav model (25 m separation) with the scene's UAVs and targets, in the
+    world of ``disturbance`` (dotted keys; None: calm)."""
     data = _model().to_dict()
     data.update(name=name, steps=steps, policy=policy, uavs=spec["uavs"], targets=spec["targets"])
     data["planner"].update(spec["planner"], horizon=horizon, history=0, search="fast")
     del data["n_uavs"], data["n_targets"]
-    return parse_scenario(data, f"stress scene {name}")
+    return parse_scenario(data, f"stress scene {name}", disturbance)
+
+
+def rerun_command(
+    name: str, spec: dict, policy: str, steps: int, horizon: int, family: str, disturbance: dict
+) -> str:
+    """The ``nbo-solve`` command (from the repository root) that flies one row again."""
+    sets = {
+        "name": f"stress_{name}_{family}_{policy}",
+        **scene_overrides(spec, horizon, disturbance),
+    }
+    words = ["NBO_COMPILE=0", "nbo-solve", SCENARIO_FILE, "--policy", policy, "--steps", str(steps)]
+    for key, value in sets.items():
+        text = value if isinstance(value, str) else json.dumps(value, separators=(", ", ": "))
+        words += ["--set", shlex.quote(f"{key}={text}")]
+    return " ".join(words)
+
+
+def fly(sc) -> tuple[list[dict], np.ndarray, str | None]:
+    """Run ``sc`` as :func:`nbo_casadi.simulation.run` does: its step log, the UAV states
+    after the last step flown, and why it stopped early (None: it did not)."""
+    state = start(sc)
+    try:
+        for _ in range(sc.steps):
+            advance(state)
+    except Exception as exc:
+        return state.log, state.world.uav_states, f"run stopped at step {state.step}: {exc}"
+    return state.log, state.world.uav_states, None
+
+
+def pair_steps(log: list[dict], final: np.ndarray, s: float) -> tuple[int, int]:
+    """(UAV pairs x steps, those closer than ``s`` at the step or on the way to the next):
+    the simulator's ``separation_violated`` per pair instead of per step."""
+    positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log] + [final[:, 0:2]]
+    a, b = np.triu_indices(len(final), 1)
+    close = 0
+    for p0, p1 in zip(positions[:-1], positions[1:], strict=True):
+        along = np.linalg.norm(closest_point(p0[a] - p0[b], p1[a] - p1[b]), axis=-1)
+        close += int(np.sum(along < s - SEPARATION_TOL))
+    return len(log) * len(a), close
 
 
 def run_scene(args: tuple) -> dict:
-    """One scene under one policy: its least distances, violations and backups."""
-    name, spec, policy, steps, horizon = args
-    sc = scene_scenario(name, spec, policy, steps, horizon)
+    """One scene under one policy: its least distances, violations and backups. ``args``:
+    (name, spec, policy, steps, horizon), and optionally (family, disturbance) of its world;
+    given those, the row carries them and its pair-step counts."""
+    name, spec, policy, steps, horizon, *world = args
+    family, disturbance = world if world else (None, None)
+    sc = scene_scenario(name, spec, policy, steps, horizon, disturbance)
     t = time.perf_counter()
-    try:
-        result, error = run(sc), None
-    except SimulationError as exc:
-        result, error = exc.partial, str(exc)
-    steps_log = result.steps
-    m = result.metrics
-    return {
+    steps_log, final, error = fly(sc)
+    m = run_metrics(steps_log)
+    row = {
         "scene": name,
         "policy": policy,
         "n_uavs": sc.n_uavs,
@@ -168,6 +306,12 @@ def run_scene(args: tuple) -> dict:
         "error": error,
         "seconds": time.perf_counter() - t,
     }
+    if family is not None:
+        row["world"], row["disturbance"] = family, disturbance
+        row["pair_steps"], row["pair_violations"] = pair_steps(steps_log, final, sc.min_separation)
+        if row["violations"]:
+            row["rerun"] = rerun_command(name, spec, policy, steps, horizon, family, disturbance)
+    return row
 
 
 def summarize(rows: list[dict], s: float) -> dict:
@@ -193,6 +337,60 @@ def summarize(rows: list[dict], s: float) -> dict:
     return out
 
 
+def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) ``level`` interval of a binomial rate, k in n trials."""
+    from scipy.stats import beta
+
+    if n == 0:
+        return 0.0, 1.0
+    tail = (1.0 - level) / 2
+    low = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
+    high = 1.0 if k == n else float(beta.ppf(1.0 - tail, k + 1, n - k))
+    return low, high
+
+
+def scene_kind(name: str) -> str:
+    """``007_random_3`` -> ``random_3``."""
+    return name.split("_", 1)[1]
+
+
+def world_summary(rows: list[dict]) -> dict:
+    """Per world family: scenes, pair-steps, steps closer than s per start class, the least
+    distance, the rate of recoverable pair-steps closer than s (with its 95 % Clopper-Pearson
+    interval for the Gaussian families) and the scene kinds the violations come from."""
+    out = {}
+    for family in dict.fromkeys(r["world"] for r in rows):
+        sel = [r for r in rows if r["world"] == family]
+        rec = [r for r in sel if r["recoverable"]]
+        other = [r for r in sel if not r["recoverable"]]
+        k = sum(r["pair_violations"] for r in rec)
+        n = sum(r["pair_steps"] for r in rec)
+        kinds: dict[str, dict] = {}
+        for r in sel:
+            if r["violations"]:
+                entry = kinds.setdefault(scene_kind(r["scene"]), {"runs": 0, "steps": 0})
+                entry["runs"] += 1
+                entry["steps"] += r["violations"]
+        out[family] = {
+            "scenes": len({r["scene"] for r in sel}),
+            "runs": len(sel),
+            "pair_steps": sum(r["pair_steps"] for r in sel),
+            "violation_steps_recoverable": sum(r["violations"] for r in rec),
+            "violation_steps_not_recoverable": sum(r["violations"] for r in other),
+            "runs_violated": sum(r["violations"] > 0 for r in sel),
+            "least_distance": min(r["min_distance"] for r in sel),
+            "least_distance_recoverable": min((r["min_distance"] for r in rec), default=None),
+            "pair_steps_recoverable": n,
+            "pair_violations_recoverable": k,
+            "pair_violations_not_recoverable": sum(r["pair_violations"] for r in other),
+            "rate_recoverable": k / n if n else None,
+            "ci95_recoverable": list(clopper_pearson(k, n)) if family in GAUSSIAN else None,
+            "violations_by_kind": dict(sorted(kinds.items())),
+            "errors": sum(r["error"] is not None for r in sel),
+        }
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", type=int, default=200)
@@ -201,11 +399,36 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-uavs", type=int, default=8)
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
+    ap.add_argument(
+        "--world",
+        nargs="+",
+        default=["calm"],
+        choices=WORLDS,
+        help="world families to fly every scene in (default calm: the planner's model)",
+    )
+    ap.add_argument(
+        "--gust-bound",
+        type=float,
+        default=1.0,
+        help="b [m/s] of the adversarial world (default 1)",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write every row and the summary here")
     a = ap.parse_args(argv)
+    a.world = list(dict.fromkeys(a.world))
+    worlds = a.world != ["calm"]  # else the output is the calm tool's, as it ever was
     scenes = stress_scenes(a.scenes, a.seed, a.max_uavs)
-    tasks = [(n, spec, p, a.steps, a.horizon) for n, spec in scenes for p in a.policies]
+    if worlds:
+        tasks = [
+            (n, spec, p, a.steps, a.horizon, family, d)
+            for family in a.world
+            for (n, spec), d in zip(
+                scenes, world_draws(family, len(scenes), a.seed, a.gust_bound), strict=True
+            )
+            for p in a.policies
+        ]
+    else:
+        tasks = [(n, spec, p, a.steps, a.horizon) for n, spec in scenes for p in a.policies]
     # the largest scenes first, so the pool ends evenly
     tasks.sort(key=lambda t: -len(t[1]["uavs"]))
     t0 = time.perf_counter()
@@ -214,42 +437,99 @@ def main(argv=None) -> int:
         with ProcessPoolExecutor(a.workers) as pool:
             for row in pool.map(run_scene, tasks):
                 rows.append(row)
-                print(_line(row), flush=True)
+                _print_row(row)
     else:
         for task in tasks:
             rows.append(run_scene(task))
-            print(_line(rows[-1]), flush=True)
+            _print_row(rows[-1])
     s = _model().min_separation
-    summary = summarize(rows, s)
+    if worlds:
+        summary = {
+            "worlds": world_summary(rows),
+            "policies": {f: summarize([r for r in rows if r["world"] == f], s) for f in a.world},
+        }
+        by_policy = {f"{f}: {k}": v for f, v in summary["policies"].items() for k, v in v.items()}
+    else:
+        summary = by_policy = summarize(rows, s)
     wall = time.perf_counter() - t0
     print(
-        f"\n{len(scenes)} scenes x {len(a.policies)} policies, {a.steps} steps, H = "
-        f"{a.horizon}, s = {s:g} m, {wall:.0f} s wall"
+        f"\n{len(scenes)} scenes x {len(a.policies)} policies"
+        + (f" x {len(a.world)} worlds" if worlds else "")
+        + f", {a.steps} steps, H = {a.horizon}, s = {s:g} m, {wall:.0f} s wall"
     )
+    width = 32 if not worlds else max(32, *(len(k) for k in by_policy))
     print(
-        f"{'policy/start':32} {'scenes':>6} {'violated':>8} {'least m':>8} {'backup %':>8} "
+        f"{'policy/start':{width}} {'scenes':>6} {'violated':>8} {'least m':>8} {'backup %':>8} "
         f"{'blend %':>8}"
     )
-    for key, v in summary.items():
+    for key, v in by_policy.items():
         print(
-            f"{key:32} {v['scenes']:6d} {v['scenes_violated']:8d} "
+            f"{key:{width}} {v['scenes']:6d} {v['scenes_violated']:8d} "
             f"{v['least_distance']:8.2f} {100 * v['backup_share']:8.1f} "
             f"{100 * v['blend_share']:8.1f}"
         )
+    if worlds:
+        _print_worlds(summary["worlds"], a.gust_bound)
     if a.json:
+        args = {k: str(v) for k, v in vars(a).items()}
+        if not worlds:  # the calm tool's record, as it ever was
+            del args["world"], args["gust_bound"]
         a.json.write_text(
             json.dumps(
                 {
                     "rows": rows,
                     "summary": summary,
                     "wall_s": wall,
-                    "args": {k: str(v) for k, v in vars(a).items()},
+                    "args": args,
                 },
                 indent=1,
             )
         )
-    bad = sum(v["scenes_violated"] for k, v in summary.items() if k.endswith("/recoverable"))
+    if worlds:
+        bad = sum(
+            r["violations"] > 0 for r in rows if r["recoverable"] and r["world"] in GUARANTEED
+        )
+    else:
+        bad = sum(v["scenes_violated"] for k, v in summary.items() if k.endswith("/recoverable"))
     return 1 if bad else 0
+
+
+def _print_worlds(worlds: dict, gust_bound: float) -> None:
+    """The per-family table of the summary (module docstring), then the violations' kinds."""
+    print(
+        f"\n{'world':16} {'scenes':>6} {'pair-steps':>10} {'<s rec':>7} {'<s other':>8} "
+        f"{'least m':>8}  rate of recoverable pair-steps < s [95 % Clopper-Pearson]"
+    )
+    for family, v in worlds.items():
+        k, n = v["pair_violations_recoverable"], v["pair_steps_recoverable"]
+        rate = "-" if not n else f"{k}/{n} = {100 * k / n:.3f} %"
+        if v["ci95_recoverable"] is not None and n:
+            low, high = v["ci95_recoverable"]
+            rate += f" [{100 * low:.3f}, {100 * high:.3f}] %"
+        label = f"{family} b={gust_bound:g}" if family == "adversarial" else family
+        print(
+            f"{label:16} {v['scenes']:6d} {v['pair_steps']:10d} "
+            f"{v['violation_steps_recoverable']:7d} {v['violation_steps_not_recoverable']:8d} "
+            f"{v['least_distance']:8.2f}  {rate}"
+        )
+    for family, v in worlds.items():
+        if v["violations_by_kind"]:
+            kinds = ", ".join(
+                f"{kind} {e['runs']} runs / {e['steps']} steps"
+                for kind, e in v["violations_by_kind"].items()
+            )
+            print(f"{family}: steps < s from {kinds}")
+
+
+def _print_row(r: dict) -> None:
+    """A row's line as it finishes (with its world, and the command that flies it again
+    when it came closer than s)."""
+    if "world" not in r:
+        print(_line(r), flush=True)
+        return
+    print(f"{r['world']:11} {_line(r)}", flush=True)
+    if "rerun" in r:
+        print(f"    rerun: {r['rerun']}", flush=True)
 
 
 def _line(r: dict) -> str:
