@@ -33,9 +33,14 @@ given, and the first n scenes draw alike whatever ``--scenes``:
 - ``adversarial``: ``wind.gust_model: toward-nearest`` at ``wind.gust_bound`` b
   (``--gust-bound``, default 1 m/s): every step each UAV is pushed at b toward its nearest
   other UAV. Nothing is drawn.
-The protocol's margins assume the exact model; nothing in it (``wind.gust_bound``
-included) is changed here, so gusts, lags and the adversary measure the nominal protocol
-off its model. Each disturbed row carries its family (``world``) and its drawn keys
+Margins (``--margins``). ``robust`` (the default, as the product ships): the separation
+is kept for what is stated, the adversary's bound b, the lags (the protocol flies them),
+and for the Gaussian families a bound of ``--bound-sigmas`` k sigma (``wind.gust_bound``,
+default 3 sigma, at most the largest bound the shipped UAVs reject, 4.63 m/s), so the
+gusts beyond it are what is measured; with lags and gusts drawn together (``mixed``) the
+lags are outside the gust bound's guarantee. ``nominal``: the calm, lag-free backups and
+margins (``planner.robust_separation: false``) in the same worlds, what the exact model's
+protocol does off its model. Each disturbed row carries its family (``world``) and its drawn keys
 (``disturbance``); every row with a step closer than s is followed by the ``nbo-solve``
 command (run from the repository root) that flies it again, also in its row (``rerun``).
 With the default ``--world calm`` the output is what it was before worlds existed: no
@@ -52,7 +57,7 @@ Gauss-Markov gusts (``gusts``, ``mixed``) its 95 % Clopper-Pearson interval (exa
 one run are not (one scene, one gust history), so read it as a lower bound on the
 uncertainty. Last, per family, the scene kinds the violations come from. The exit code is 1
 when a recoverable start came closer than s in a world where the separation is guaranteed
-(``calm``, ``wind``), else 0.
+(``calm``, ``wind``, and with the robust margins ``lags`` and ``adversarial``), else 0.
 """
 
 from __future__ import annotations
@@ -77,6 +82,7 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("NBO_COMPILE", "0")
 
 from nbo_casadi.backup import recoverable  # noqa: E402
+from nbo_casadi.loiter import largest_bound  # noqa: E402
 from nbo_casadi.metrics import summarize as run_metrics  # noqa: E402
 from nbo_casadi.scenario import POLICIES, load_scenario, parse_scenario  # noqa: E402
 from nbo_casadi.separation import closest_point  # noqa: E402
@@ -88,7 +94,10 @@ ECTGS = ("none", "team", "own")
 KINDS = ("head_on", "overtake", "converge", "random")
 WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial")
 GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rate with its CI
-GUARANTEED = ("calm", "wind")  # the families the separation is guaranteed in
+# the families the separation is guaranteed in, with the robust margins (--margins robust)
+# and with the calm ones
+GUARANTEED = {"robust": ("calm", "wind", "lags", "adversarial"), "nominal": ("calm", "wind")}
+MARGINS = ("robust", "nominal")
 WIND_MAX = 15.0  # m/s: the largest mean wind drawn
 GUST_STD_MAX = 3.0  # m/s: the largest gust std drawn
 GUST_TIME = 10.0  # s: the gusts' correlation time
@@ -179,19 +188,30 @@ def stress_scenes(count: int, seed: int = 0, max_uavs: int = 8) -> list[tuple[st
     return out
 
 
-def world_draws(family: str, count: int, seed: int = 0, gust_bound: float = 1.0) -> list[dict]:
+def world_draws(
+    family: str,
+    count: int,
+    seed: int = 0,
+    gust_bound: float = 1.0,
+    margins: str = "robust",
+    bound_sigmas: float = 3.0,
+) -> list[dict]:
     """The disturbance of each of ``count`` scenes in ``family`` (module docstring): dotted
     scenario keys and their values, drawn from a generator of ``seed`` and the family (values
-    rounded to 1e-3, so a re-run's ``--set`` is exact and short)."""
+    rounded to 1e-3, so a re-run's ``--set`` is exact and short). ``margins``: ``robust``
+    keeps the separation for the drawn gusts at ``bound_sigmas`` sigma (at most the largest
+    bound the UAVs reject), ``nominal`` flies the calm-air margins."""
     if family not in WORLDS:
         raise ValueError(f"unknown world {family!r} (known: {', '.join(WORLDS)})")
+    nominal = {"planner.robust_separation": False} if margins == "nominal" else {}
     if family == "calm":
         return [{} for _ in range(count)]
     if family == "adversarial":
         return [
-            {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound)}
+            {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound), **nominal}
             for _ in range(count)
         ]
+    largest = largest_bound(_model())
     rng = np.random.default_rng([seed, WORLDS.index(family)])
     out = []
     for _ in range(count):
@@ -205,10 +225,14 @@ def world_draws(family: str, count: int, seed: int = 0, gust_bound: float = 1.0)
         if family in ("gusts", "mixed"):
             d["wind.gust_std"] = round(float(rng.uniform(0.0, GUST_STD_MAX)), 3)
             d["wind.gust_time"] = GUST_TIME
+            if margins == "robust":  # largest_bound is to 1e-3: keep a little below it
+                d["wind.gust_bound"] = round(
+                    min(bound_sigmas * d["wind.gust_std"], largest - 0.01), 3
+                )
         if family in ("lags", "mixed"):
             d["uav.bank_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
             d["uav.speed_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
-        out.append(d)
+        out.append({**d, **nominal})
     return out
 
 
@@ -412,6 +436,19 @@ def main(argv=None) -> int:
         default=1.0,
         help="b [m/s] of the adversarial world (default 1)",
     )
+    ap.add_argument(
+        "--margins",
+        choices=MARGINS,
+        default="robust",
+        help="robust (the default): the separation kept for the drawn gusts at --bound-sigmas "
+        "sigma, for the adversary's bound and for the lags; nominal: the calm-air margins",
+    )
+    ap.add_argument(
+        "--bound-sigmas",
+        type=float,
+        default=3.0,
+        help="the gust bound of the Gaussian families, in gust sigmas (default 3)",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write every row and the summary here")
     a = ap.parse_args(argv)
@@ -423,7 +460,9 @@ def main(argv=None) -> int:
             (n, spec, p, a.steps, a.horizon, family, d)
             for family in a.world
             for (n, spec), d in zip(
-                scenes, world_draws(family, len(scenes), a.seed, a.gust_bound), strict=True
+                scenes,
+                world_draws(family, len(scenes), a.seed, a.gust_bound, a.margins, a.bound_sigmas),
+                strict=True,
             )
             for p in a.policies
         ]
@@ -473,7 +512,7 @@ def main(argv=None) -> int:
     if a.json:
         args = {k: str(v) for k, v in vars(a).items()}
         if not worlds:  # the calm tool's record, as it ever was
-            del args["world"], args["gust_bound"]
+            del args["world"], args["gust_bound"], args["margins"], args["bound_sigmas"]
         a.json.write_text(
             json.dumps(
                 {
@@ -487,7 +526,9 @@ def main(argv=None) -> int:
         )
     if worlds:
         bad = sum(
-            r["violations"] > 0 for r in rows if r["recoverable"] and r["world"] in GUARANTEED
+            r["violations"] > 0
+            for r in rows
+            if r["recoverable"] and r["world"] in GUARANTEED[a.margins]
         )
     else:
         bad = sum(v["scenes_violated"] for k, v in summary.items() if k.endswith("/recoverable"))
