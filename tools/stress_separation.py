@@ -83,10 +83,9 @@ os.environ.setdefault("NBO_COMPILE", "0")
 
 from nbo_casadi.backup import recoverable  # noqa: E402
 from nbo_casadi.loiter import largest_bound  # noqa: E402
-from nbo_casadi.metrics import summarize as run_metrics  # noqa: E402
 from nbo_casadi.scenario import POLICIES, load_scenario, parse_scenario  # noqa: E402
 from nbo_casadi.separation import closest_point  # noqa: E402
-from nbo_casadi.simulation import SEPARATION_TOL, advance, start  # noqa: E402
+from nbo_casadi.simulation import SEPARATION_TOL, SimulationError, run  # noqa: E402
 
 CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
@@ -279,27 +278,30 @@ def rerun_command(
     return " ".join(words)
 
 
-def fly(sc) -> tuple[list[dict], np.ndarray, str | None]:
-    """Run ``sc`` as :func:`nbo_casadi.simulation.run` does: its step log, the UAV states
-    after the last step flown, and why it stopped early (None: it did not)."""
-    state = start(sc)
-    try:
-        for _ in range(sc.steps):
-            advance(state)
-    except Exception as exc:
-        return state.log, state.world.uav_states, f"run stopped at step {state.step}: {exc}"
-    return state.log, state.world.uav_states, None
-
-
-def pair_steps(log: list[dict], final: np.ndarray, s: float) -> tuple[int, int]:
-    """(UAV pairs x steps, those closer than ``s`` at the step or on the way to the next):
-    the simulator's ``separation_violated`` per pair instead of per step."""
-    positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log] + [final[:, 0:2]]
-    a, b = np.triu_indices(len(final), 1)
+def pair_steps(log: list[dict], sc) -> tuple[int, int]:
+    """(UAV pairs x steps, those closer than s at the step or on the way to the next): the
+    simulator's ``separation_violated`` per pair instead of per step. Each UAV flies straight
+    to the next logged position; after the last step, to where its logged state and drift
+    (the mean wind plus its logged gust) take it. Raises when a step's least distance is
+    not the simulator's ``min_uav_distance_to_next``."""
+    if not log:
+        return 0, 0
+    last = np.asarray(log[-1]["uavs"], float)
+    drift = np.asarray(sc.wind, float) + np.asarray(log[-1].get("gusts", 0.0), float)
+    heading = np.stack([np.cos(last[:, 3]), np.sin(last[:, 3])], axis=1)
+    after = last[:, 0:2] + last[:, 2:3] * sc.T * heading + drift * sc.T
+    positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log] + [after]
+    a, b = np.triu_indices(len(last), 1)
     close = 0
-    for p0, p1 in zip(positions[:-1], positions[1:], strict=True):
+    for k, (p0, p1) in enumerate(zip(positions[:-1], positions[1:], strict=True)):
         along = np.linalg.norm(closest_point(p0[a] - p0[b], p1[a] - p1[b]), axis=-1)
-        close += int(np.sum(along < s - SEPARATION_TOL))
+        logged = log[k]["min_uav_distance_to_next"]
+        if logged is not None and abs(float(np.min(along)) - logged) > 1e-6:
+            raise RuntimeError(
+                f"step {k}: the pairs' least distance {np.min(along)} m is not the "
+                f"simulator's {logged} m"
+            )
+        close += int(np.sum(along < sc.min_separation - SEPARATION_TOL))
     return len(log) * len(a), close
 
 
@@ -311,8 +313,12 @@ def run_scene(args: tuple) -> dict:
     family, disturbance = world if world else (None, None)
     sc = scene_scenario(name, spec, policy, steps, horizon, disturbance)
     t = time.perf_counter()
-    steps_log, final, error = fly(sc)
-    m = run_metrics(steps_log)
+    try:
+        result, error = run(sc), None
+    except SimulationError as exc:
+        result, error = exc.partial, str(exc)
+    steps_log = result.steps
+    m = result.metrics
     row = {
         "scene": name,
         "policy": policy,
@@ -332,7 +338,7 @@ def run_scene(args: tuple) -> dict:
     }
     if family is not None:
         row["world"], row["disturbance"] = family, disturbance
-        row["pair_steps"], row["pair_violations"] = pair_steps(steps_log, final, sc.min_separation)
+        row["pair_steps"], row["pair_violations"] = pair_steps(steps_log, sc)
         if row["violations"]:
             row["rerun"] = rerun_command(name, spec, policy, steps, horizon, family, disturbance)
     return row
