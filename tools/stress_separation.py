@@ -36,7 +36,8 @@ given, and the first n scenes draw alike whatever ``--scenes``:
 Margins (``--margins``). ``robust`` (the default, as the product ships): the separation
 is kept for what is stated, the adversary's bound b, the lags (the protocol flies them),
 and for the Gaussian families a bound of ``--bound-sigmas`` k sigma (``wind.gust_bound``,
-default 3 sigma, at most the largest bound the shipped UAVs reject, 4.63 m/s), so the
+default 3 sigma rounded up to 0.5 m/s, so that the scenes share a few NLPs, and at most
+the largest bound the shipped UAVs reject, 4.63 m/s), so the
 gusts beyond it are what is measured; with lags and gusts drawn together (``mixed``) the
 lags are outside the gust bound's guarantee. ``nominal``: the calm, lag-free backups and
 margins (``planner.robust_separation: false``) in the same worlds, what the exact model's
@@ -97,6 +98,7 @@ GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rat
 # and with the calm ones
 GUARANTEED = {"robust": ("calm", "wind", "lags", "adversarial"), "nominal": ("calm", "wind")}
 MARGINS = ("robust", "nominal")
+BOUND_STEP = 0.5  # m/s: the Gaussian families' gust bounds are k sigma rounded up to this
 WIND_MAX = 15.0  # m/s: the largest mean wind drawn
 GUST_STD_MAX = 3.0  # m/s: the largest gust std drawn
 GUST_TIME = 10.0  # s: the gusts' correlation time
@@ -224,10 +226,10 @@ def world_draws(
         if family in ("gusts", "mixed"):
             d["wind.gust_std"] = round(float(rng.uniform(0.0, GUST_STD_MAX)), 3)
             d["wind.gust_time"] = GUST_TIME
-            if margins == "robust":  # largest_bound is to 1e-3: keep a little below it
-                d["wind.gust_bound"] = round(
-                    min(bound_sigmas * d["wind.gust_std"], largest - 0.01), 3
-                )
+            if margins == "robust":  # k sigma rounded up to BOUND_STEP (a few NLPs to build),
+                # and a little below the largest bound (it is known to 1e-3)
+                bound = math.ceil(bound_sigmas * d["wind.gust_std"] / BOUND_STEP) * BOUND_STEP
+                d["wind.gust_bound"] = round(min(bound, largest - 0.01), 3)
         if family in ("lags", "mixed"):
             d["uav.bank_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
             d["uav.speed_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
