@@ -99,16 +99,19 @@ def _head_on(two_uav, robust: bool, b: float = 3.0):
 
 
 def _least_distance(steps) -> float:
-    """The least UAV distance over the run from the logged states alone: each UAV flies a
-    straight chord from one logged position to the next (the least over t in [0, 1] of a
-    quadratic in closed form)."""
+    """The least UAV pair distance over the run from the logged states alone: between two
+    logged steps each UAV flies a straight chord (its drift is constant over the step), so a
+    pair's relative position is r0 + t d, t in [0, 1], least at t* = -r0.d / |d|^2 clipped
+    to [0, 1]."""
     least = math.inf
     for a, b in zip(steps, steps[1:], strict=False):
         p0, p1 = np.array(a["uavs"])[:, 0:2], np.array(b["uavs"])[:, 0:2]
-        r0, r1 = p0[0] - p0[1], p1[0] - p1[1]
-        d = r1 - r0
-        t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
-        least = min(least, float(np.linalg.norm(r0 + t * d)))
+        for i in range(len(p0)):
+            for j in range(i + 1, len(p0)):
+                r0, r1 = p0[i] - p0[j], p1[i] - p1[j]
+                d = r1 - r0
+                t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
+                least = min(least, float(np.linalg.norm(r0 + t * d)))
     return least
 
 
@@ -165,16 +168,8 @@ def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_ua
         if not result.metrics["recoverable_start"]:
             continue
         recovered += 1
-        steps = list(result.steps)
         assert result.metrics["separation_violations"] == 0, name
-        for a, b in zip(steps, steps[1:], strict=False):
-            p0, p1 = np.array(a["uavs"])[:, 0:2], np.array(b["uavs"])[:, 0:2]
-            for i in range(len(p0)):
-                for j in range(i + 1, len(p0)):
-                    r0, r1 = p0[i] - p0[j], p1[i] - p1[j]
-                    d = r1 - r0
-                    t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
-                    assert np.linalg.norm(r0 + t * d) >= S - 1e-6, (name, a["step"], i, j)
+        assert _least_distance(list(result.steps)) >= S - 1e-6, name
     assert recovered >= 8
 
 
@@ -212,14 +207,6 @@ def test_with_bank_lag_the_lag_aware_protocol_keeps_s_and_the_lag_free_one_does_
     aware = run(replace(three_uav, **lag))
     assert aware.metrics["separation_violations"] == 0
     assert aware.metrics["uncertified_steps"] == 0
-    steps = list(aware.steps)
-    for a, b in zip(steps, steps[1:], strict=False):
-        p0, p1 = np.array(a["uavs"])[:, 0:2], np.array(b["uavs"])[:, 0:2]
-        for i in range(len(p0)):
-            for j in range(i + 1, len(p0)):
-                r0, r1 = p0[i] - p0[j], p1[i] - p1[j]
-                d = r1 - r0
-                t = 0.0 if d @ d == 0 else min(1.0, max(0.0, -(r0 @ d) / (d @ d)))
-                assert np.linalg.norm(r0 + t * d) >= S - 1e-6
+    assert _least_distance(list(aware.steps)) >= S - 1e-6
     free = run(replace(three_uav, **lag, **{"planner.robust_separation": False}))
     assert free.metrics["min_uav_distance_between_steps"] < S
