@@ -121,10 +121,15 @@ def loiter_bank(scenario) -> float:
 def largest_bound(scenario) -> float:
     """The largest gust bound b [m/s] for which a loiter bank exists (to 1e-3 m/s)."""
     sc = scenario
-    lo, hi = 0.0, sc.v_min
+    return _largest_bound(sc.T, sc.g, sc.phi_max, sc.v_min, sc.v_max)
+
+
+@functools.lru_cache(maxsize=16)
+def _largest_bound(T: float, g: float, phi_max: float, v_min: float, v_max: float) -> float:
+    lo, hi = 0.0, v_min
     while hi - lo > 1e-3:
         mid = 0.5 * (lo + hi)
-        ok = _loiter_bank(sc.T, sc.g, sc.phi_max, sc.v_min, sc.v_max, mid) is not None
+        ok = _loiter_bank(T, g, phi_max, v_min, v_max, mid) is not None
         lo, hi = (mid, hi) if ok else (lo, mid)
     return lo
 
