@@ -273,7 +273,7 @@ def propose(
     partners' committed disks (``disks``; default: from the states and sides; the committed
     side on a tie), if that margin is >= b T (0 in calm air); else the backup.
     ``backup_reason`` set: the planner has no plan, propose the backup. ``autopilot``:
-    every UAV's (flown bank, speed reference) where the lags are flown (:func:`lagged`)."""
+    every UAV's (flown bank, speed reference) where the lags are flown (``lagged``)."""
     sc = scenario
     states = np.asarray(states, float)
     disks = disks_of(states, sides, sc, autopilot) if disks is None else disks
