@@ -217,12 +217,13 @@ def initial_sides(states: np.ndarray, scenario) -> np.ndarray:
     """The sides every agent commits to at the start, from the initial states alone (so each
     agent computes the same): the assignment with the most certified pairs, then the largest
     least margin; over all 2^N up to MAX_EXHAUSTIVE_SIDES UAVs, else coordinate ascent from
-    all left."""
+    all left. Each UAV's disk on each side is computed once, for every assignment."""
     states = np.asarray(states, float)
     n = len(states)
+    by_side = {side: disks_of(states, np.full(n, side), scenario) for side in SIDES}
 
     def score(sides):
-        m = margins(states, sides, scenario)
+        m = margins(states, sides, scenario, [by_side[s][i] for i, s in enumerate(sides)])
         upper = m[np.triu_indices(n, 1)]
         return (int(np.sum(upper >= -MARGIN_TOL)), float(np.min(upper, initial=np.inf)))
 
