@@ -70,37 +70,35 @@ def turn_error(V: float, T: float, radius: float, delta: float) -> float:
     return float(spread + math.asin(delta / R))
 
 
-def _room(phi_b: float, scenario, bound: float) -> float:
+def _room(phi_b, T, g, phi_max, v_min, v_max, b) -> float:
     """min over speeds of Delta_max - Delta_b - epsilon [rad]: >= 0 when phi_b loiters."""
-    sc = scenario
     least = math.inf
-    for V in np.linspace(sc.v_min, sc.v_max, SPEED_SAMPLES):
-        turn_max = sc.g * sc.T * math.tan(sc.phi_max) / V
-        turn = sc.g * sc.T * math.tan(phi_b) / V
-        R = polygon_radius(V, sc.T, turn)
-        least = min(least, turn_max - turn - turn_error(V, sc.T, R, bound * sc.T))
+    for V in np.linspace(v_min, v_max, SPEED_SAMPLES):
+        turn_max = g * T * math.tan(phi_max) / V
+        turn = g * T * math.tan(phi_b) / V
+        R = polygon_radius(V, T, turn)
+        least = min(least, turn_max - turn - turn_error(V, T, R, b * T))
     return least
 
 
 @functools.lru_cache(maxsize=64)
 def _loiter_bank(T: float, g: float, phi_max: float, v_min: float, v_max: float, b: float):
-    from types import SimpleNamespace
-
-    sc = SimpleNamespace(T=T, g=g, phi_max=phi_max, v_min=v_min, v_max=v_max)
+    """The largest bank with room >= 0 (None: none): the best of 64 probes in (0, phi_max],
+    then bisection between it and the next probe up."""
     if b == 0.0:
         return phi_max
-    lo, hi = 0.0, phi_max  # room(hi) < 0 (no correction left); find the largest room >= 0
+    limits = (T, g, phi_max, v_min, v_max, b)
     probe = np.linspace(phi_max / 64, phi_max, 64)
-    feasible = [p for p in probe if _room(p, sc, b) >= 0.0]
+    feasible = [p for p in probe if _room(p, *limits) >= 0.0]
     if not feasible:
         return None
     lo = max(feasible)
     hi = min((p for p in probe if p > lo), default=phi_max)
-    if _room(hi, sc, b) >= 0.0:
+    if _room(hi, *limits) >= 0.0:
         return hi
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _room(mid, sc, b) >= 0.0 else (lo, mid)
+        lo, hi = (mid, hi) if _room(mid, *limits) >= 0.0 else (lo, mid)
     return lo
 
 
