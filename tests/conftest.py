@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,6 +17,16 @@ os.environ["NBO_COMPILE"] = "0"
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
+
+
+def load_tool(name: str):
+    """``tools/<name>.py`` as a module, executed afresh (registered under its name: the
+    dataclasses of a tool look their module up there)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 # the scenes as the paper models them: no minimum separation (the shipped files set one). The

@@ -4,11 +4,9 @@ differences), and the reference's independence from CasADi."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,20 +17,9 @@ from nbo_casadi.network import relay_paths
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import true_cost
 
-ROOT = Path(__file__).resolve().parents[1]
+from .conftest import ROOT, load_tool
 
-
-def _load_compare():
-    spec = importlib.util.spec_from_file_location(
-        "fmincon_compare", ROOT / "tools" / "fmincon_compare.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["fmincon_compare"] = module  # dataclasses look their module up here
-    spec.loader.exec_module(module)
-    return module
-
-
-fc = _load_compare()
+fc = load_tool("fmincon_compare")
 
 
 def structure_of(sc):

@@ -14,7 +14,7 @@ from nbo_casadi.cli import EXIT_BAD_INPUT, solve_main
 from nbo_casadi.scenario import ScenarioError, parse_scenario, replace
 from nbo_casadi.simulation import run
 
-from .conftest import SCENARIOS
+from .conftest import SCENARIOS, load_tool
 
 S = 25.0
 HEAD_ON = [
@@ -128,19 +128,6 @@ def test_under_the_adversary_the_robust_margins_keep_s_and_the_calm_ones_do_not(
     assert _least_distance(list(calm.steps)) < S
 
 
-def _stress_scenes(count: int):
-    import importlib.util
-
-    from .conftest import ROOT
-
-    spec = importlib.util.spec_from_file_location(
-        "stress_separation", ROOT / "tools" / "stress_separation.py"
-    )
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool.stress_scenes(count, seed=0, max_uavs=4)
-
-
 DISTURBED_SLICE = 12  # the stress set's first scenes: each kind three times, N = 2..4
 WORLDS = {  # each scene's world, in turn: the adversary, wind with it, and the lags
     0: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0},
@@ -157,7 +144,9 @@ def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_ua
     flown with bank and speed lags: no step of a start recoverable under the robust disks
     comes closer than s, by the distances recomputed from the logged states."""
     recovered = 0
-    for n, (name, spec) in enumerate(_stress_scenes(DISTURBED_SLICE)):
+    for n, (name, spec) in enumerate(
+        load_tool("stress_separation").stress_scenes(DISTURBED_SLICE, seed=0, max_uavs=4)
+    ):
         data = two_uav.to_dict()
         data.update(name=name, steps=6, policy=policy, uavs=spec["uavs"], targets=spec["targets"])
         data["planner"].update(spec["planner"], horizon=3, history=0, search="fast")

@@ -4,7 +4,6 @@ closed loop for every policy, and a start closer than s is reported and left."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from dataclasses import replace as replace_dc
 
@@ -21,7 +20,7 @@ from nbo_casadi.search import AgentFrame, SequenceScorer, exhaustive_search, tru
 from nbo_casadi.separation import PLAN_BUFFER, separation_rows
 from nbo_casadi.simulation import run
 
-from .conftest import ROOT, SCENARIOS
+from .conftest import SCENARIOS, load_tool
 
 S = 25.0
 TOL = 1e-6
@@ -323,15 +322,6 @@ def test_a_proposal_that_cannot_be_certified_becomes_the_backup(two_uav):
 
 
 # ----- the closed loop -------------------------------------------------------------------------
-def _stress_tool():
-    spec = importlib.util.spec_from_file_location(
-        "stress_separation", ROOT / "tools" / "stress_separation.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 STRESS_SLICE = 12  # scenes of tools/stress_separation.py: each kind three times, N = 2..4
 
 
@@ -339,7 +329,7 @@ STRESS_SLICE = 12  # scenes of tools/stress_separation.py: each kind three times
 def test_the_stress_slice_keeps_the_separation_for_every_policy(policy, monkeypatch):
     """Head-on at 180 / 150 / 120 degrees, overtaking, converging and random starts, every
     beta and objective in turn: no step of a recoverable start comes closer than s."""
-    tool = _stress_tool()
+    tool = load_tool("stress_separation")
     scenes = tool.stress_scenes(STRESS_SLICE, seed=0, max_uavs=4)
     kinds = {name.split("_", 1)[1].rstrip("0123456789_") for name, _ in scenes}
     assert kinds == {"head_on", "overtake", "converge", "random"}
