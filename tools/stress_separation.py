@@ -83,6 +83,7 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("NBO_COMPILE", "0")
 
 from nbo_casadi.backup import recoverable  # noqa: E402
+from nbo_casadi.kinematics import flown_step  # noqa: E402
 from nbo_casadi.loiter import largest_bound  # noqa: E402
 from nbo_casadi.scenario import POLICIES, load_scenario, parse_scenario  # noqa: E402
 from nbo_casadi.separation import closest_point  # noqa: E402
@@ -290,8 +291,11 @@ def pair_steps(log: list[dict], sc) -> tuple[int, int]:
         return 0, 0
     last = np.asarray(log[-1]["uavs"], float)
     drift = np.asarray(sc.wind, float) + np.asarray(log[-1].get("gusts", 0.0), float)
-    heading = np.stack([np.cos(last[:, 3]), np.sin(last[:, 3])], axis=1)
-    after = last[:, 0:2] + last[:, 2:3] * sc.T * heading + drift * sc.T
+    drift = np.broadcast_to(drift, last[:, 0:2].shape)
+    # explicit Euler: where a step ends does not depend on its command
+    after = np.array(
+        [flown_step(u, (0.0, 0.0), sc, d)[0][0:2] for u, d in zip(last, drift, strict=True)]
+    )
     positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log] + [after]
     a, b = np.triu_indices(len(last), 1)
     close = 0
