@@ -61,7 +61,7 @@ from .compile import LazySolver, SolverVariant, compile_enabled
 from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
-from .scenario import LIFTED_FROM_SENSOR_PAIRS, Scenario
+from .scenario import KEYS, LIFTED_FROM_SENSOR_PAIRS, Scenario
 from .sensor import measurement_covariance
 from .separation import (
     SEPARATION_OUTPUTS,
@@ -868,11 +868,18 @@ def build_problem(scenario: Scenario, structure: ProblemStructure) -> NBOProblem
 
 def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
     """The scenario with only what the build depends on: run-specific fields stripped, so
-    that every scenario with the same model (any seed, beta, states) shares one build, and
-    the network's delay and loss only where the plan can book a message (``messages``: a
-    one-UAV plan cannot)."""
+    that every scenario with the same model (any seed, beta, states, wind and gusts) shares
+    one build, and the network's delay and loss only where the plan can book a message
+    (``messages``: a one-UAV plan cannot). The lags stay: the protocol's proposal reads them
+    from the problem's scenario."""
     from dataclasses import replace
 
+    # the world's air, which neither the NLP nor the protocol's proposal reads (a wind-aware
+    # plan is made in the air mass), at its declared defaults
+    air = {f: KEYS[k].to_field(KEYS[k].default) if KEYS[k].to_field else KEYS[k].default
+           for f, k in (("wind", "wind.velocity"), ("gust_std", "wind.gust_std"),
+                        ("gust_time", "wind.gust_time"), ("gust_model", "wind.gust_model"),
+                        ("wind_aware", "planner.wind_aware"))}  # fmt: skip
     return replace(
         scenario,
         name="",
@@ -892,6 +899,7 @@ def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
         delay_steps=scenario.booking_delay if messages else 0,
         delay_aware=True,
         loss_probability=0.5 if messages and scenario.booked_share < 1.0 else 0.0,
+        **air,
     )
 
 
