@@ -61,7 +61,7 @@ from .compile import LazySolver, SolverVariant, compile_enabled
 from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
-from .scenario import KEYS, LIFTED_FROM_SENSOR_PAIRS, Scenario
+from .scenario import LIFTED_FROM_SENSOR_PAIRS, Scenario
 from .sensor import measurement_covariance
 from .separation import (
     SEPARATION_OUTPUTS,
@@ -872,14 +872,12 @@ def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
     one build, and the network's delay and loss only where the plan can book a message
     (``messages``: a one-UAV plan cannot). The lags stay: the protocol's proposal reads them
     from the problem's scenario."""
-    from dataclasses import replace
+    from dataclasses import fields, replace
 
     # the world's air, which neither the NLP nor the protocol's proposal reads (a wind-aware
     # plan is made in the air mass), at its declared defaults
-    air = {f: KEYS[k].to_field(KEYS[k].default) if KEYS[k].to_field else KEYS[k].default
-           for f, k in (("wind", "wind.velocity"), ("gust_std", "wind.gust_std"),
-                        ("gust_time", "wind.gust_time"), ("gust_model", "wind.gust_model"),
-                        ("wind_aware", "planner.wind_aware"))}  # fmt: skip
+    air = ("wind", "gust_std", "gust_time", "gust_model", "wind_aware")
+    air = {f.name: f.default for f in fields(Scenario) if f.name in air}
     return replace(
         scenario,
         name="",
