@@ -199,3 +199,25 @@ def test_with_bank_lag_the_lag_aware_protocol_keeps_s_and_the_lag_free_one_does_
     assert _least_distance(list(aware.steps)) >= S - 1e-6
     free = run(replace(three_uav, **lag, **{"planner.robust_separation": False}))
     assert free.metrics["min_uav_distance_between_steps"] < S
+
+
+def test_the_stress_set_spreads_a_start_its_world_does_not_certify_until_it_does():
+    tool = load_tool("stress_separation")
+    name, spec = tool.stress_scenes(8, seed=0)[4]  # head-on at 150 degrees
+    wider = tool.spread(spec, 2.0)
+    xy = np.array([(u["x"], u["y"]) for u in spec["uavs"]])
+    xy2 = np.array([(u["x"], u["y"]) for u in wider["uavs"]])
+    centre = xy.mean(axis=0)
+    np.testing.assert_allclose(xy2 - centre, 2.0 * (xy - centre), atol=1e-9)
+    assert [u["heading_deg"] for u in wider["uavs"]] == [u["heading_deg"] for u in spec["uavs"]]
+    assert wider["targets"] == spec["targets"]
+    # a 4 m/s gust bound: disks several times the calm ones, the drawn start not certified
+    world = {"wind.gust_std": 1.0, "wind.gust_bound": 4.0}
+    drawn = tool.scene_scenario(name, spec, "nbo", 4, 3, world)
+    assert not backup.recoverable(np.array(drawn.uav_states), drawn)
+    spec2, factor, sc = tool.recoverable_start(name, spec, "nbo", 4, 3, world)
+    assert factor > 1.0 and backup.recoverable(np.array(sc.uav_states), sc)
+    smaller = [f for f in tool.SPREADS if f < factor]
+    for f in smaller:  # the first factor that certifies it
+        tight = tool.scene_scenario(name, tool.spread(spec, f), "nbo", 4, 3, world)
+        assert not backup.recoverable(np.array(tight.uav_states), tight)

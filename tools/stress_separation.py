@@ -44,8 +44,13 @@ margins (``planner.robust_separation: false``) in the same worlds, what the exac
 protocol does off its model. Each disturbed row carries its family (``world``) and its drawn keys
 (``disturbance``); every row with a step closer than s is followed by the ``nbo-solve``
 command (run from the repository root) that flies it again, also in its row (``rerun``).
-With the default ``--world calm`` the output is what it was before worlds existed: no
-world column, rows, summary and JSON as before.
+Starts (``--starts``). ``recoverable`` (the default): in a disturbed world a start that
+the world's own disks do not certify (the robust disks are wider than the calm ones that
+drew the scenes) is spread, its UAVs moved away from their centroid by the first factor
+of 1.25 to 8 that makes it recoverable (headings, speeds and targets kept; the row's
+``spread``), so every scene tests the guarantee; ``drawn``: every start as drawn, the
+others counted apart. With the default ``--world calm`` the output is what it was before
+worlds existed: no world column, rows, summary and JSON as before.
 
 The summary. Per policy and start class (per world when ``--world`` names another family):
 scenes, scenes with a violation, the least distance, the shares of decisions that flew the
@@ -99,6 +104,7 @@ GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rat
 # and with the calm ones
 GUARANTEED = {"robust": ("calm", "wind", "lags", "adversarial"), "nominal": ("calm", "wind")}
 MARGINS = ("robust", "nominal")
+STARTS = ("recoverable", "drawn")
 BOUND_STEP = 0.5  # m/s: the Gaussian families' gust bounds are k sigma rounded up to this
 WIND_MAX = 15.0  # m/s: the largest mean wind drawn
 GUST_STD_MAX = 3.0  # m/s: the largest gust std drawn
@@ -311,13 +317,53 @@ def pair_steps(log: list[dict], sc) -> tuple[int, int]:
     return len(log) * len(a), close
 
 
+SPREADS = (1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)  # --starts recoverable: the factors tried
+
+
+def spread(spec: dict, factor: float) -> dict:
+    """The scene with its UAVs' start positions ``factor`` times as far from their centroid
+    (headings, speeds and targets kept)."""
+    xy = np.array([(u["x"], u["y"]) for u in spec["uavs"]])
+    centre = xy.mean(axis=0)
+    uavs = [
+        {
+            **u,
+            "x": float(centre[0] + factor * (u["x"] - centre[0])),
+            "y": float(centre[1] + factor * (u["y"] - centre[1])),
+        }
+        for u in spec["uavs"]
+    ]
+    return {**spec, "uavs": uavs}
+
+
+def recoverable_start(name, spec, policy, steps, horizon, disturbance):
+    """(spec, factor, scenario): the scene as drawn when its start is recoverable in its
+    world (factor 1), else spread by the first of SPREADS that makes it so (the last one
+    tried when none does)."""
+    sc = scene_scenario(name, spec, policy, steps, horizon, disturbance)
+    if recoverable(np.array(sc.uav_states), sc):
+        return spec, 1.0, sc
+    for factor in SPREADS:
+        wider = spread(spec, factor)
+        sc = scene_scenario(name, wider, policy, steps, horizon, disturbance)
+        if recoverable(np.array(sc.uav_states), sc):
+            break
+    return wider, factor, sc
+
+
 def run_scene(args: tuple) -> dict:
     """One scene under one policy: its least distances, violations and backups. ``args``:
-    (name, spec, policy, steps, horizon), and optionally (family, disturbance) of its world;
-    given those, the row carries them and its pair-step counts."""
+    (name, spec, policy, steps, horizon), and optionally (family, disturbance, starts) of
+    its world; given those, the row carries them and its pair-step counts, and with starts
+    ``recoverable`` a start the world's disks do not certify is spread until they do
+    (:func:`recoverable_start`; the row's ``spread``)."""
     name, spec, policy, steps, horizon, *world = args
-    family, disturbance = world if world else (None, None)
-    sc = scene_scenario(name, spec, policy, steps, horizon, disturbance)
+    family, disturbance, starts = (*world, "drawn")[:3] if world else (None, None, "drawn")
+    factor = 1.0
+    if family is not None and starts == "recoverable":
+        spec, factor, sc = recoverable_start(name, spec, policy, steps, horizon, disturbance)
+    else:
+        sc = scene_scenario(name, spec, policy, steps, horizon, disturbance)
     t = time.perf_counter()
     try:
         result, error = run(sc), None
@@ -343,7 +389,7 @@ def run_scene(args: tuple) -> dict:
         "seconds": time.perf_counter() - t,
     }
     if family is not None:
-        row["world"], row["disturbance"] = family, disturbance
+        row["world"], row["disturbance"], row["spread"] = family, disturbance, factor
         row["pair_steps"], row["pair_violations"] = pair_steps(steps_log, sc)
         if row["violations"]:
             row["rerun"] = rerun_command(name, spec, policy, steps, horizon, family, disturbance)
@@ -407,8 +453,11 @@ def world_summary(rows: list[dict]) -> dict:
                 entry = kinds.setdefault(scene_kind(r["scene"]), {"runs": 0, "steps": 0})
                 entry["runs"] += 1
                 entry["steps"] += r["violations"]
+        spread = {r["scene"]: r.get("spread", 1.0) for r in sel}
         out[family] = {
             "scenes": len({r["scene"] for r in sel}),
+            "spread_starts": sum(f > 1.0 for f in spread.values()),
+            "largest_spread": max(spread.values()),
             "runs": len(sel),
             "pair_steps": sum(r["pair_steps"] for r in sel),
             "violation_steps_recoverable": sum(r["violations"] for r in rec),
@@ -461,6 +510,13 @@ def main(argv=None) -> int:
         default=3.0,
         help="the gust bound of the Gaussian families, in gust sigmas (default 3)",
     )
+    ap.add_argument(
+        "--starts",
+        choices=STARTS,
+        default="recoverable",
+        help="recoverable (the default): a disturbed world's start that its disks do not "
+        "certify is spread until they do; drawn: every start as drawn",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write every row and the summary here")
     a = ap.parse_args(argv)
@@ -469,7 +525,7 @@ def main(argv=None) -> int:
     scenes = stress_scenes(a.scenes, a.seed, a.max_uavs)
     if worlds:
         tasks = [
-            (n, spec, p, a.steps, a.horizon, family, d)
+            (n, spec, p, a.steps, a.horizon, family, d, a.starts)
             for family in a.world
             for (n, spec), d in zip(
                 scenes,
@@ -524,7 +580,8 @@ def main(argv=None) -> int:
     if a.json:
         args = {k: str(v) for k, v in vars(a).items()}
         if not worlds:  # the calm tool's record, as it ever was
-            del args["world"], args["gust_bound"], args["margins"], args["bound_sigmas"]
+            for k in ("world", "gust_bound", "margins", "bound_sigmas", "starts"):
+                del args[k]
         a.json.write_text(
             json.dumps(
                 {
@@ -566,6 +623,12 @@ def _print_worlds(worlds: dict, gust_bound: float) -> None:
             f"{v['least_distance']:8.2f}  {rate}"
         )
     for family, v in worlds.items():
+        if v["spread_starts"]:
+            print(
+                f"{family}: {v['spread_starts']} of {v['scenes']} starts spread to be "
+                f"recoverable (at most {v['largest_spread']:g}x)"
+            )
+    for family, v in worlds.items():
         if v["violations_by_kind"]:
             kinds = ", ".join(
                 f"{kind} {e['runs']} runs / {e['steps']} steps"
@@ -580,7 +643,8 @@ def _print_row(r: dict) -> None:
     if "world" not in r:
         print(_line(r), flush=True)
         return
-    print(f"{r['world']:11} {_line(r)}", flush=True)
+    wider = f"  (start spread {r['spread']:g}x)" if r.get("spread", 1.0) > 1.0 else ""
+    print(f"{r['world']:11} {_line(r)}{wider}", flush=True)
     if "rerun" in r:
         print(f"    rerun: {r['rerun']}", flush=True)
 
