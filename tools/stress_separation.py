@@ -479,6 +479,12 @@ def world_summary(rows: list[dict]) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", type=int, default=200)
+    ap.add_argument(
+        "--skip",
+        type=int,
+        default=0,
+        help="leave out the first K of the --scenes scenes (a long set run in parts)",
+    )
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--horizon", type=int, default=4, help="H of every plan (default 4)")
     ap.add_argument("--seed", type=int, default=0)
@@ -527,15 +533,20 @@ def main(argv=None) -> int:
         tasks = [
             (n, spec, p, a.steps, a.horizon, family, d, a.starts)
             for family in a.world
-            for (n, spec), d in zip(
-                scenes,
-                world_draws(family, len(scenes), a.seed, a.gust_bound, a.margins, a.bound_sigmas),
-                strict=True,
-            )
+            for (n, spec), d in list(
+                zip(
+                    scenes,
+                    world_draws(family, a.scenes, a.seed, a.gust_bound, a.margins, a.bound_sigmas),
+                    strict=True,
+                )
+            )[a.skip :]
             for p in a.policies
         ]
     else:
-        tasks = [(n, spec, p, a.steps, a.horizon) for n, spec in scenes for p in a.policies]
+        tasks = [
+            (n, spec, p, a.steps, a.horizon) for n, spec in scenes[a.skip :] for p in a.policies
+        ]
+    scenes = scenes[a.skip :]
     # the largest scenes first, so the pool ends evenly
     tasks.sort(key=lambda t: -len(t[1]["uavs"]))
     t0 = time.perf_counter()
@@ -580,8 +591,10 @@ def main(argv=None) -> int:
     if a.json:
         args = {k: str(v) for k, v in vars(a).items()}
         if not worlds:  # the calm tool's record, as it ever was
-            for k in ("world", "gust_bound", "margins", "bound_sigmas", "starts"):
+            for k in ("world", "gust_bound", "margins", "bound_sigmas", "starts", "skip"):
                 del args[k]
+            if a.skip:
+                args["skip"] = str(a.skip)
         a.json.write_text(
             json.dumps(
                 {
