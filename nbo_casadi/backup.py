@@ -191,6 +191,32 @@ def disks_of(states: np.ndarray, sides, scenario, autopilot=None) -> list:
     ]
 
 
+def outside_guarantee(scenario) -> str | None:
+    """Why the world flies outside what the separation is proved for (docs/model.md, 11),
+    or None inside it: the exact model, a uniform mean wind, the known lags (with the
+    lag-aware protocol), and gusts of at most ``wind.gust_bound`` (with its robust margins)
+    without lags."""
+    sc = scenario
+    if sc.min_separation <= 0 or sc.n_uavs < 2:
+        return None
+    lags = sc.bank_time_constant > 0 or sc.speed_time_constant > 0
+    gusts = sc.gust_std > 0 or (sc.gust_model == "toward-nearest" and sc.gust_bound > 0)
+    if not sc.robust_separation and (lags or gusts):
+        return "the calm-air margins (planner.robust_separation: false) in a disturbed world"
+    if lags and sc.gust_bound > 0:
+        return (
+            "bank or speed lags with a gust bound: the gust loiter assumes the bank flown at once"
+        )
+    if sc.gust_std > 0 and sc.gust_bound <= 0:
+        return "Gaussian gusts (wind.gust_std) with no wind.gust_bound to keep the margins for"
+    if sc.gust_std > 0 and sc.gust_model == "gauss-markov":
+        return (
+            f"kept for gusts up to wind.gust_bound = {sc.gust_bound:g} m/s; the Gaussian "
+            f"gusts (std {sc.gust_std:g} m/s per axis) exceed it at times"
+        )
+    return None
+
+
 def centre_uncertainty(scenario) -> float:
     """b T [m]: how far a gust may move the disk of the state a control leads to."""
     return scenario.gust_bound * scenario.T if robust(scenario) else 0.0

@@ -94,8 +94,16 @@ def summary_table(metrics: dict, scenario=None) -> str:
             ),
         ]
     if metrics.get("recoverable_start") is not None:  # the backup-circle guarantee
+        from .backup import outside_guarantee
+
+        gap = None if scenario is None else outside_guarantee(scenario)
         rows += [
-            ("start recoverable (separation guaranteed)", str(metrics["recoverable_start"])),
+            ("start recoverable (separation guaranteed)", str(metrics["recoverable_start"]))
+            if gap is None
+            else (
+                "start recoverable (separation not guaranteed here)",
+                str(metrics["recoverable_start"]),
+            ),
             ("steps with an uncertified UAV pair", f"{metrics['uncertified_steps']}"),
             ("decisions that flew the backup circle", f"{metrics['backup_decisions']}"),
             ("decisions that flew a blend toward it", f"{metrics['blended_decisions']}"),
@@ -105,14 +113,24 @@ def summary_table(metrics: dict, scenario=None) -> str:
 
 
 def warn_unrecoverable(scenario, prog: str) -> None:
-    """Say on stderr when the start is outside the separation's recoverable set
-    (docs/model.md, 11): which pairs the guarantee does not cover until they are parted."""
+    """Say on stderr when the world flies outside what the separation is proved for
+    (:func:`nbo_casadi.backup.outside_guarantee`), and when the start is outside its
+    recoverable set (docs/model.md, 11): which pairs the guarantee does not cover until
+    they are parted."""
     if scenario.min_separation <= 0 or scenario.n_uavs < 2:
         return
     import numpy as np
 
     from . import backup
     from .simulation import uncertified_pairs
+
+    gap = backup.outside_guarantee(scenario)
+    if gap is not None:
+        print(
+            f"{prog}: warning: the {scenario.min_separation:g} m separation is not guaranteed "
+            f"in this world: {gap}",
+            file=sys.stderr,
+        )
 
     states = np.array(scenario.uav_states, float)
     pairs = uncertified_pairs(states, backup.initial_sides(states, scenario), scenario)

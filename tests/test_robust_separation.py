@@ -221,3 +221,35 @@ def test_the_stress_set_spreads_a_start_its_world_does_not_certify_until_it_does
     for f in smaller:  # the first factor that certifies it
         tight = tool.scene_scenario(name, tool.spread(spec, f), "nbo", 4, 3, world)
         assert not backup.recoverable(np.array(tight.uav_states), tight)
+
+
+@pytest.mark.parametrize(
+    ("world", "covered"),
+    [
+        ({}, True),
+        ({"wind.velocity": [8.0, -6.0]}, True),
+        ({"uav.bank_time_constant": 1.0, "uav.speed_time_constant": 0.5}, True),
+        ({"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0}, True),
+        ({"wind.gust_std": 1.0}, False),
+        ({"wind.gust_std": 1.0, "wind.gust_bound": 3.0}, False),
+        (
+            {
+                "wind.gust_model": "toward-nearest",
+                "wind.gust_bound": 1.0,
+                "uav.bank_time_constant": 0.5,
+            },
+            False,
+        ),
+        ({"uav.bank_time_constant": 1.0, "planner.robust_separation": False}, False),
+    ],
+)
+def test_the_worlds_outside_the_proof_are_named_on_the_users_screen(
+    two_uav, world, covered, capsys
+):
+    from nbo_casadi.cli import warn_unrecoverable
+
+    sc = replace(two_uav, **{"uav.min_separation": S, **world})
+    assert (backup.outside_guarantee(sc) is None) == covered
+    warn_unrecoverable(sc, "nbo-solve")
+    said = capsys.readouterr().err
+    assert ("not guaranteed in this world" in said) == (not covered)
