@@ -343,7 +343,8 @@ ROBUST_GUST_BOUND = 1.0  # m/s: the separation section's robust rows (wind.gust_
 def bench_separation(scenes, steps: int) -> list:
     """The same decisions with ``uav.min_separation`` at the shipped 25 m and at 0, and at
     25 m kept for gusts up to ROBUST_GUST_BOUND (the loiter backups and their margins): the
-    snapshots of a run with the separation on, each decided by the fast search every way,
+    snapshots of a run with the separation on, each decided by the fast search every way
+    (the robust variant on the snapshots of its own run, step by step beside them),
     uncompiled on every side (each variant is a new structure: the same footing, no
     compile). Reports each side's times, the ratio of the CPU medians (the robust row's to
     the nominal's) and the median and p95 of the per-decision CPU ratios."""
@@ -383,7 +384,10 @@ def bench_separation(scenes, steps: int) -> list:
         a, b = row(label, on, nominal, free), row(label, off, free)
         a["cpu_ratio"] = a["cpu_median_ms"] / b["cpu_median_ms"]
         a["cpu_p95_ratio"] = a["cpu_p95_ms"] / b["cpu_p95_ms"]
-        r = row(label, robust, timed(robust, views), nominal, gust_bound=ROBUST_GUST_BOUND)
+        # decided on the snapshots of a run with the robust margins (the calm run's states
+        # are not certified by the wider disks), paired by step and agent
+        robust_views = [v for _, v in snapshots(robust, n_steps or steps) if v.step >= 1]
+        r = row(label, robust, timed(robust, robust_views), nominal, gust_bound=ROBUST_GUST_BOUND)
         r["cpu_ratio_to_nominal"] = r["cpu_median_ms"] / a["cpu_median_ms"]
         rows += [a, b, r]
         print(
