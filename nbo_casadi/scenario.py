@@ -122,6 +122,8 @@ POLICIES = ("nbo", "greedy", "fixed", "centralized")
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
+DYNAMICS = ("kinematic", "jsbsim")  # nbo_casadi.simulation.fly
+AIRCRAFT = ("aerosonde",)  # nbo_casadi.flight.fdm.AIRCRAFT
 LIFTED_FROM_SENSOR_PAIRS = 12  # solver.formulation auto: N M from which the NLP is lifted
 # network.delay_steps up to which late observations are fused exactly (the tracker's buffer
 # holds L + 2 + d steps)
@@ -310,6 +312,18 @@ class Scenario:
         "wind.gust_bound", float, 0.0,
         "b [m/s]: the largest gust speed the separation is kept for (0 = calm air only)",
         bounds=(0.0, 20.0), model=True,
+    )  # fmt: skip
+    dynamics: str = key(
+        "world.dynamics", str, "kinematic",
+        "how the world flies the UAVs: kinematic (the model's step with wind and lags) | "
+        "jsbsim (world.aircraft on the JSBSim flight-dynamics model under its autopilot; "
+        "pip install -e '.[flight]'); the planners plan with the kinematic model either way",
+        choices=DYNAMICS,
+    )  # fmt: skip
+    aircraft: str = key(
+        "world.aircraft", str, "aerosonde",
+        "the aircraft world.dynamics: jsbsim flies (nbo_casadi/flight/aircraft)",
+        choices=AIRCRAFT,
     )  # fmt: skip
     solver_max_iter: int = key(
         "solver.max_iter", int, 200, "IPOPT max_iter", bounds=(1, 1_000_000), model=True
@@ -611,6 +625,28 @@ def _check_size(source: str, policy: str, search: str, N: int, M: int, H: int, L
         )
 
 
+def _check_flight(source: str, resolved: Mapping[str, Any]) -> None:
+    """A world flown on JSBSim: the package is there, the step is whole FDM ticks, and the
+    aircraft flies the speed bounds level at the bank limit (nbo_casadi.flight.aerosonde.
+    flyable, in the standard atmosphere at uav.altitude)."""
+    from .flight import aerosonde, fdm
+
+    if why := fdm.missing():
+        _fail(source, "world.dynamics", f"is jsbsim, but {why}")
+    ticks = resolved["time_step"] * fdm.FDM_RATE
+    if abs(ticks - round(ticks)) > 1e-9:
+        _fail(source, "time_step", f"must be a whole number of {1 / fdm.FDM_RATE:g} s FDM ticks")
+    bank = math.radians(resolved["uav.bank_max_deg"])
+    rho = aerosonde.standard_density(resolved["uav.altitude"])
+    for key in ("uav.speed_min", "uav.speed_max"):
+        if why := aerosonde.flyable(resolved[key], bank, rho, resolved["gravity"]):
+            _fail(
+                source,
+                key,
+                f"the {resolved['world.aircraft']} (world.dynamics: jsbsim) cannot fly it: {why}",
+            )
+
+
 def parse_scenario(
     data: Any, source: str = "<memory>", overrides: Mapping[str, Any] | None = None
 ) -> Scenario:
@@ -669,6 +705,8 @@ def parse_scenario(
             f"(g T tan(phi_max) / Vmin = {math.degrees(turn):.0f} deg): the backup circle "
             "(docs/model.md, 11) needs it; raise Vmin or lower time_step or bank_max_deg",
         )
+    if resolved["world.dynamics"] == "jsbsim":
+        _check_flight(source, resolved)
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")
     if resolved["planner.budget_beta_max"] < resolved["planner.budget_beta_min"]:

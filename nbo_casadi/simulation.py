@@ -92,6 +92,9 @@ class World:
     # the autopilot: flown bank (N,) [rad] and speed reference (N,) [m/s]; None without lags
     banks: np.ndarray | None = None
     speed_refs: np.ndarray | None = None
+    # each UAV's flight-dynamics model and autopilot (nbo_casadi.flight.fdm.FlownUAV) with
+    # world.dynamics: jsbsim; None: the kinematic world
+    flight: list | None = None
 
 
 def prior_covariance(scenario: Scenario) -> np.ndarray:
@@ -371,6 +374,8 @@ def start(
     if s.bank_time_constant > 0 or s.speed_time_constant > 0:  # wings level, holding V0
         world.banks = np.zeros(s.n_uavs)
         world.speed_refs = world.uav_states[:, 2].copy()
+    if s.dynamics == "jsbsim":
+        world.flight = flight_start(s, world)
     agents = [
         Agent(
             i,
@@ -390,6 +395,20 @@ def start(
     if log is not None:
         state.log = log
     return state
+
+
+def flight_start(scenario: Scenario, world: World) -> list:
+    """Every UAV's FDM (:class:`nbo_casadi.flight.fdm.FlownUAV`), trimmed level at its start
+    state and ``uav.altitude`` in the start's drift (:func:`drift`)."""
+    from .flight.fdm import FlownUAV
+
+    drifts = drift(scenario, world)
+    return [
+        FlownUAV(
+            s, scenario.altitude, scenario.aircraft, (0.0, 0.0) if drifts is None else drifts[i]
+        )
+        for i, s in enumerate(world.uav_states)
+    ]
 
 
 def sense_and_track(state: RunState) -> list[Observation]:
@@ -478,8 +497,18 @@ def fly(
 ) -> np.ndarray:
     """Step 6 for the UAVs: every UAV's next state as it flies its command with its ground
     ``drifts`` (:func:`drift`), and the autopilot's flown banks and speed references (in
-    place)."""
+    place). With world.dynamics: jsbsim each UAV's FDM flies the step under its autopilot
+    (:meth:`nbo_casadi.flight.fdm.FlownUAV.fly`), the drift its wind; the flown bank and the
+    autopilot's speed reference are then the FDM's."""
     lags = world.banks is not None
+    if world.flight is not None:
+        out = []
+        for i, (uav, control) in enumerate(zip(world.flight, controls, strict=True)):
+            d = None if drifts is None else drifts[i]
+            out.append(uav.fly(control, scenario.T, scenario.v_min, scenario.v_max, d))
+            if lags:
+                world.banks[i], world.speed_refs[i] = uav.bank(), uav.speed_ref
+        return np.array(out)
     out = []
     for i, control in enumerate(controls):
         nxt, bank, ref = flown_step(
