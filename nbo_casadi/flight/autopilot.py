@@ -17,7 +17,7 @@ zeta the damping, omega the natural frequency):
     roll     da = kp_phi (phi_c - phi) + ki_phi int(phi_c - phi) - kd_phi p          (6.6)
              kp_phi = da_max / e_phi_max,  omega_phi = sqrt(|a_phi2| da_max / e_phi_max)
              kd_phi = (2 zeta_phi omega_phi - a_phi1) / a_phi2
-    pitch    de = de* + kp_th (th_c - th) - kd_th q                                   (6.22)
+    pitch    de = de* + kp_th (th_c - th) - kd_th (q - q_turn)                        (6.22)
              kp_th = de_max / e_th_max sign(a_th3),  omega_th = sqrt(a_th2 + kp_th a_th3)
              kd_th = (2 zeta_th omega_th - a_th1) / a_th3,  K_th = kp_th a_th3 / omega_th^2
     altitude th_c = th* + kp_h (h_c - h) + ki_h int(h_c - h)                         (6.24)
@@ -28,7 +28,9 @@ zeta the damping, omega the natural frequency):
     sideslip dr = -kp_beta beta - ki_beta int(beta)                                  (6.14)
 
 (*: the trim of :func:`nbo_casadi.flight.aerosonde.trim` at the commanded speed and bank,
-feed-forward; th* = alpha* cos(phi_c), the pitch of a level turn.) The sideslip loop closes
+feed-forward; th* = alpha* cos(phi_c), the pitch of a level turn; q_turn = (g / V) tan(phi)
+sin(phi) cos(th), the body pitch rate of a level turn at the flown bank, which the damper
+must not fight.) The sideslip loop closes
 through the yaw moment (C_n_dr < 0: dr < 0 yaws right and takes out beta > 0), not through
 the side force the book's a_beta uses, whose sign is the opposite; its gains are tuned on
 the FDM. The integrators are clamped (anti-windup) to what saturates their surface; the roll
@@ -183,7 +185,9 @@ class Autopilot:
         theta_ff = t.alpha * math.cos(self.bank_cmd)
         theta_c = theta_ff + k.kp_h * e_h + k.ki_h * self.i_h
         theta_c = _clip(theta_c, math.radians(30.0))
-        de = t.elevator + k.kp_theta * (theta_c - m.pitch) - k.kd_theta * m.pitch_rate
+        # the damper acts on q less a level turn's own q = (g / V) tan(phi) sin(phi) cos(theta)
+        q_turn = self.g / m.airspeed * math.tan(m.bank) * math.sin(m.bank) * math.cos(m.pitch)
+        de = t.elevator + k.kp_theta * (theta_c - m.pitch) - k.kd_theta * (m.pitch_rate - q_turn)
         if abs(theta_c) < math.radians(30.0):
             self.i_h = _clip(self.i_h + e_h * dt, math.radians(20.0) / max(k.ki_h, 1e-9))
 

@@ -7,6 +7,8 @@ airspeed reference V_r(t) = clip(V_r + f t, Vmin, Vmax) and the altitude h; the 
 step's ground drift d (mean wind plus gust, :func:`nbo_casadi.simulation.drift`) held over
 the step. The next scenario state reads the FDM: position by :mod:`nbo_casadi.flight.frames`,
 V the true airspeed, theta the heading of the air-relative velocity (unwrapped to the last).
+The scenario's bank turns theta counter-clockwise (left) for phi > 0; the FDM's turns right
+for phi > 0: the autopilot is commanded -phi, and :meth:`FlownUAV.bank` is minus the FDM's.
 """
 
 from __future__ import annotations
@@ -136,8 +138,8 @@ class FlownUAV:
         return np.array([x, y, f["velocities/vt-fps"] * FT, theta])
 
     def bank(self) -> float:
-        """The flown bank phi [rad]."""
-        return float(self.fdm["attitude/phi-rad"])
+        """The flown bank in the scenario's sense (> 0 turns left): minus the FDM's phi."""
+        return -float(self.fdm["attitude/phi-rad"])
 
     def fly(self, control, T: float, v_min: float, v_max: float, drift=None) -> np.ndarray:
         """One guidance step (module docstring): the next (x, y, V, theta)."""
@@ -145,7 +147,7 @@ class FlownUAV:
         self.set_wind((0.0, 0.0) if drift is None else drift)
         ticks = int(round(T / self.dt))
         end_ref = float(np.clip(self.speed_ref + f_cmd * T, v_min, v_max))
-        self.autopilot.command(phi, end_ref, self.measured().airspeed)
+        self.autopilot.command(-phi, end_ref, self.measured().airspeed)
         for n in range(1, ticks + 1):
             self.autopilot.set_speed(float(np.clip(self.speed_ref + f_cmd * n * self.dt,
                                                    v_min, v_max)))  # fmt: skip

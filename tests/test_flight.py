@@ -1,0 +1,243 @@
+"""The flown world (docs/model.md, "Flying on JSBSim"): the Aerosonde's trim against the book's
+equations, the JSBSim model against that trim, the autopilot's step responses, straight and
+level flight against the kinematic step, the frame conversion, and the scenario's refusals.
+
+Tests that need the jsbsim package skip without it; with NBO_REQUIRE_JSBSIM=1 (.ci/run sets it
+with the flight extra installed) they fail instead."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from nbo_casadi.cli import solve_main
+from nbo_casadi.flight import aerosonde as ac
+from nbo_casadi.flight import frames
+from nbo_casadi.kinematics import uav_step
+from nbo_casadi.scenario import ScenarioError, load_scenario, parse_scenario
+
+SCENES = os.path.join(os.path.dirname(__file__), "..", "scenarios")
+
+
+@pytest.fixture(scope="module")
+def jsbsim():
+    """Skip (or, with NBO_REQUIRE_JSBSIM=1, fail) unless the jsbsim package imports."""
+    from nbo_casadi.flight.fdm import missing
+
+    if (why := missing()) is None:
+        return
+    if os.environ.get("NBO_REQUIRE_JSBSIM") == "1":
+        pytest.fail(f"{why}, but NBO_REQUIRE_JSBSIM=1 says it is installed")
+    pytest.skip(why)
+
+
+# --- frames (no FDM) -----------------------------------------------------------------------
+
+
+def test_frames_round_trip():
+    rng = np.random.default_rng(0)
+    for x, y in rng.uniform(-20e3, 20e3, (50, 2)):
+        lat, lon = frames.to_geodetic(x, y, 100.0)
+        assert frames.to_local(lat, lon, 100.0) == pytest.approx((x, y), abs=1e-6)
+    for theta in rng.uniform(-10, 10, 20):
+        assert frames.psi_to_heading(frames.heading_to_psi(theta)) == pytest.approx(theta)
+    assert frames.heading_to_psi(math.pi / 2) == 0.0  # scenario north is true heading 0
+
+
+@pytest.mark.parametrize("d", [100.0, 1500.0, 3000.0])
+def test_flat_earth_error_against_the_exact_tangent_plane(d):
+    """|flat earth - exact tangent plane (through earth-centred axes)| <= 1e-7 d^2 (0.23 m at
+    1.5 km, 0.9 m at 3 km): the error is second order in d / R."""
+    for ang in np.linspace(0, 2 * math.pi, 25):
+        x, y = d * math.cos(ang), d * math.sin(ang)
+        lat, lon = frames.to_geodetic(x, y, 100.0)
+        e = frames.enu_exact(lat, lon, 100.0, 100.0)
+        assert math.hypot(e[0] - x, e[1] - y) <= 1e-7 * d * d + 1e-6
+    # the origin's tangent plane and its flat earth agree to first order: 1 m east is 1 m
+    lat, lon = frames.to_geodetic(1.0, 0.0, 0.0)
+    assert frames.enu_exact(lat, lon, 0.0)[0] == pytest.approx(1.0, abs=1e-9)
+
+
+# --- trim (the book's equations, no FDM) ---------------------------------------------------
+
+
+@pytest.mark.parametrize("V, bank_deg", [(22.0, 45.0), (25.0, 0.0), (30.0, 30.0)])
+def test_trim_balances_the_forces_and_the_pitching_moment(V, bank_deg):
+    rho, g = 1.213, 9.81
+    bank = math.radians(bank_deg)
+    t = ac.trim(V, bank, rho, g)
+    q = 0.5 * rho * V * V
+    fp = ac.thrust(t.throttle, V, rho)
+    cm = ac.CM0 + ac.CM_A * t.alpha + ac.CM_DE * t.elevator
+    assert cm == pytest.approx(0.0, abs=1e-12)
+    lift = q * ac.S * ac.lift_coefficient(t.alpha, t.elevator) + fp * math.sin(t.alpha)
+    assert lift == pytest.approx(ac.MASS * g / math.cos(bank), rel=1e-9)
+    assert fp * math.cos(t.alpha) == pytest.approx(q * ac.S * ac.drag_coefficient(t.alpha))
+
+
+def test_the_paper_speed_band_is_refused_below_the_aerosonde_stall():
+    """At 13.5 kg and 45 deg bank the stall speed is ~17.8 m/s: 10 m/s cannot be flown, and
+    the scenario says so naming uav.speed_min (the CLI exits 2)."""
+    vs = ac.stall_speed(math.radians(45.0), ac.standard_density(100.0))
+    assert 17.0 < vs < 18.5
+    assert "stall speed" in ac.flyable(10.0, math.radians(45.0))
+    assert ac.flyable(22.0, math.radians(45.0), ac.standard_density(100.0)) is None
+
+
+def test_scenario_refuses_what_the_aircraft_cannot_fly(jsbsim, tmp_path, capsys):
+    with pytest.raises(ScenarioError, match="uav.speed_min.*cannot fly it.*stall"):
+        load_scenario(os.path.join(SCENES, "two_uav.yaml"), {"world.dynamics": "jsbsim"})
+    with pytest.raises(ScenarioError, match="time_step"):
+        load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"), {"time_step": 0.005})
+    scene = os.path.join(SCENES, "two_uav.yaml")
+    code = solve_main([scene, "--quiet", "--set", "world.dynamics=jsbsim", "--out", str(tmp_path)])
+    assert code == 2
+    assert "cannot fly" in capsys.readouterr().err
+
+
+def test_kinematic_is_the_default_and_unknown_dynamics_are_refused():
+    s = load_scenario(os.path.join(SCENES, "two_uav.yaml"))
+    assert s.dynamics == "kinematic"
+    assert load_scenario(os.path.join(SCENES, "two_uav.yaml"), {"world.dynamics": "kinematic"}) == s
+    with pytest.raises(ScenarioError, match="world.dynamics"):
+        parse_scenario({**s.to_dict(), "world": {"dynamics": "6dof"}})
+
+
+def test_kinematic_world_is_unchanged_by_the_keys():
+    """world.dynamics: kinematic written out gives the default run, record for record (the
+    sha256 fingerprints of tests/test_wind.py pin the default run itself)."""
+    from nbo_casadi.simulation import run
+
+    path = os.path.join(SCENES, "two_uav.yaml")
+    base = load_scenario(path, {"steps": 3, "policy": "fixed"})
+    same = load_scenario(path, {"steps": 3, "policy": "fixed", "world.dynamics": "kinematic"})
+    a, b = run(base), run(same)
+    assert [r["uavs"] for r in a.steps] == [r["uavs"] for r in b.steps]
+    for key in ("targets", "location_error", "comm_cost", "min_uav_distance"):
+        assert [r[key] for r in a.steps] == [r[key] for r in b.steps]
+
+
+# --- the FDM -------------------------------------------------------------------------------
+
+
+def _uav(V=25.0, theta=0.0, wind=(0.0, 0.0)):
+    from nbo_casadi.flight.fdm import FlownUAV
+
+    return FlownUAV([0.0, 0.0, V, theta], 100.0, wind=wind)
+
+
+def test_jsbsim_model_holds_the_book_trim_open_loop(jsbsim):
+    """The XML against the book's equations: from the numpy trim, with the surfaces and the
+    throttle fixed, JSBSim stays level for 3 s (alpha within 0.05 deg, V within 0.1 m/s,
+    height within 1 m)."""
+    u = _uav(25.0)
+    f = u.fdm
+    alpha0 = f["aero/alpha-rad"]
+    for _ in range(300):
+        f.run()
+        assert abs(f["aero/alpha-rad"] - alpha0) < math.radians(0.05)
+        assert abs(f["velocities/vt-fps"] * 0.3048 - 25.0) < 0.1
+        assert abs(f["position/h-sl-ft"] * 0.3048 - 100.0) < 1.0
+    rho = f["atmosphere/rho-slugs_ft3"] * 515.378818
+    assert alpha0 == pytest.approx(ac.trim(25.0, 0.0, rho, 9.8229).alpha, abs=1e-3)
+
+
+def test_autopilot_bank_step(jsbsim):
+    """0 -> 45 deg at 25 m/s: within 2 deg of the command from 1.0 s on (8 s), airspeed within
+    1 m/s, height within 5 m, sideslip within 3 deg."""
+    u = _uav(25.0)
+    u.autopilot.command(math.radians(45.0), 25.0, 25.0)
+    for n in range(800):
+        u.tick()
+        m = u.measured()
+        if n >= 100:
+            assert abs(math.degrees(m.bank) - 45.0) < 2.0
+        assert abs(m.airspeed - 25.0) < 1.0
+        assert abs(m.altitude - 100.0) < 5.0
+        assert abs(math.degrees(m.sideslip)) < 3.0
+
+
+@pytest.mark.parametrize("v0, v1", [(25.0, 29.0), (29.0, 22.0), (22.0, 30.0)])
+def test_autopilot_speed_step(jsbsim, v0, v1):
+    """Airspeed steps wings level: within 0.5 m/s of the command from 1.5 s on (8 s), the
+    bank within 1 deg, the height within 5 m."""
+    u = _uav(v0)
+    u.autopilot.command(0.0, v1, v0)
+    for n in range(800):
+        u.tick()
+        m = u.measured()
+        if n >= 150:
+            assert abs(m.airspeed - v1) < 0.5
+        assert abs(math.degrees(m.bank)) < 1.0
+        assert abs(m.altitude - 100.0) < 5.0
+
+
+@pytest.mark.parametrize("V", [22.0, 30.0])
+def test_straight_and_level_matches_the_kinematic_step(jsbsim, V):
+    """Calm air, wings level, constant speed: each 1 s step within 1 cm of uav_step from the
+    flown state, speed within 1 cm/s, heading within 2e-4 rad (the earth's rotation)."""
+    u = _uav(V, math.radians(30.0))
+    for _ in range(10):
+        s = u.state()
+        pred = uav_step(s, np.zeros(2), 1.0, 9.81)
+        nxt = u.fly((0.0, 0.0), 1.0, 22.0, 30.0)
+        assert math.hypot(*(nxt[:2] - pred[:2])) < 0.01
+        assert abs(nxt[2] - pred[2]) < 0.01
+        assert abs(nxt[3] - pred[3]) < 2e-4
+
+
+def test_wind_drifts_the_flown_uav(jsbsim):
+    """A steady wind w: the air-relative state is as in calm air and the ground track moves
+    w T per step more (within 10 cm over 5 steps)."""
+    calm, windy = _uav(25.0), _uav(25.0, wind=(4.0, -3.0))
+    for _ in range(5):
+        a = calm.fly((0.0, 0.0), 1.0, 22.0, 30.0)
+        b = windy.fly((0.0, 0.0), 1.0, 22.0, 30.0, (4.0, -3.0))
+    assert b[:2] - a[:2] == pytest.approx([20.0, -15.0], abs=0.1)
+    assert b[2:] == pytest.approx(a[2:], abs=1e-3)
+
+
+def test_flown_run_logs_the_fdm_states(jsbsim):
+    """Two steps of the flight scene: the UAVs move as the FDM flies them (a step of the
+    state's speed, to 2 m), the log has them."""
+    from nbo_casadi.simulation import run
+
+    s = load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"), {"steps": 2, "policy": "fixed"})
+    r = run(s)
+    p0, p1 = np.array(r.steps[0]["uavs"]), np.array(r.steps[1]["uavs"])
+    assert np.hypot(*(p1[:, :2] - p0[:, :2]).T) == pytest.approx(p0[:, 2], abs=2.0)
+
+
+def _arc(s, phi: float, T: float = 1.0, g: float = 9.81) -> np.ndarray:
+    """The exact level turn at bank phi for T: radius V / omega, omega = g tan(phi) / V."""
+    x, y, V, th = s
+    w = g * math.tan(phi) / V
+    return np.array(
+        [
+            x + V / w * (math.sin(th + w * T) - math.sin(th)),
+            y - V / w * (math.cos(th + w * T) - math.cos(th)),
+            V,
+            th + w * T,
+        ]
+    )
+
+
+@pytest.mark.parametrize("phi_deg", [45.0, -45.0, 20.0])
+def test_a_held_bank_turns_as_the_kinematic_model(jsbsim, phi_deg):
+    """The scenario's bank phi > 0 turns left (theta grows, docs/model.md, 2), as the FDM
+    flies it: after the roll-in step, each 1 s step at 25 m/s turns g T tan(phi) / V within
+    1.5 deg (uav_step's heading) and ends within 0.5 m of the exact arc from the flown state
+    (uav_step's Euler position is up to V T^2 omega / 2 = 4.9 m off the arc at 45 deg)."""
+    u = _uav(25.0, 0.0)
+    phi = math.radians(phi_deg)
+    u.fly((0.0, phi), 1.0, 22.0, 30.0)  # roll in
+    for _ in range(6):
+        s = u.state()
+        nxt = u.fly((0.0, phi), 1.0, 22.0, 30.0)
+        pred = uav_step(s, np.array([0.0, phi]), 1.0, 9.81)
+        assert math.degrees(nxt[3] - pred[3]) == pytest.approx(0.0, abs=1.5)
+        assert math.hypot(*(nxt[:2] - _arc(s, phi)[:2])) < 0.5
+    assert u.bank() == pytest.approx(phi, abs=math.radians(2.0))
