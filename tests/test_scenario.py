@@ -13,6 +13,7 @@ from nbo_casadi.scenario import KEYS, ScenarioError, parse_scenario, replace
 from .conftest import SCENARIOS
 
 BASE = yaml.safe_load((SCENARIOS / "two_uav.yaml").read_text())
+FLIGHT = yaml.safe_load((SCENARIOS / "two_uav_flight.yaml").read_text())
 
 
 def test_resolved_values_and_units(two_uav):
@@ -147,15 +148,23 @@ BOOKED = {"network.delay_steps", "network.loss_probability", "planner.delay_awar
 def test_a_key_changes_the_model_key_exactly_when_declared_to(path):
     """model_key() holds the keys declared ``model=True`` and no other; every key reaches
     its field (the resolved file holds the new value)."""
-    base = parse_scenario(BASE, "b.yaml", {"uav.min_separation": 0.0})
+    data = BASE
+    if path == "world.dynamics":  # JSBSim flies only what its aircraft can: the flight scene
+        pytest.importorskip("jsbsim")
+        data = {**FLIGHT, "world": {"dynamics": "kinematic"}}
+    base = parse_scenario(data, "b.yaml", {"uav.min_separation": 0.0})
     k = KEYS[path]
+    if k.choices is not None and len(k.choices) == 1:  # one choice (world.aircraft): no other
+        section, _, sub = path.rpartition(".")
+        assert not k.model and base.to_dict()[section][sub] == k.choices[0]
+        return
     section, _, sub = path.rpartition(".")
     value = _other_value(k, (base.to_dict()[section] if section else base.to_dict())[sub])
     if path == "uav.min_separation":
         value = 25.0
     if path in ("n_uavs", "n_targets"):
         value = 2  # the count that is listed (the file declares it already)
-    changed = parse_scenario(BASE, "b.yaml", {"uav.min_separation": 0.0, path: value})
+    changed = parse_scenario(data, "b.yaml", {"uav.min_separation": 0.0, path: value})
     assert (changed.to_dict()[section] if section else changed.to_dict())[sub] == value
     assert (changed.model_key() != base.model_key()) == k.model, path
     assert changed != base or path in ("n_uavs", "n_targets")
