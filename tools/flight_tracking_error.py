@@ -1,0 +1,130 @@
+"""The autopilot's tracking error per guidance step on JSBSim (docs/model.md, "Flying on
+JSBSim"): every step of every run, the flown next state against the kinematic prediction
+from the same state, command and drift.
+
+    python tools/flight_tracking_error.py                      # 3 scenes x nbo, greedy; calm, gusts
+    python tools/flight_tracking_error.py --policies nbo --airs calm --json track.json
+
+For step k of a run with world.dynamics: jsbsim, with s_k the flown state, a_k the command
+applied (after the separation protocol) and d_k the step's drift (mean wind plus gust), the
+prediction is the world's kinematic step ``flown_step(s_k, a_k, scenario, d_k)`` and the
+errors are
+
+    position  |p_{k+1} - p_hat|  [m]   (its / T: the drift speed that would explain it [m/s])
+    heading   |wrap(theta_{k+1} - theta_hat)|  [deg]
+    speed     |V_{k+1} - V_hat|  [m/s]
+
+reported as p50, p99.9 and max over the steps of each air (calm, or ``--gust-std`` sigma
+Gauss-Markov gusts and a ``--wind`` mean wind flown as the FDM's wind). Scenes: the paper's
+two- and three-UAV scenes at the Aerosonde's speeds (Vmin 22 m/s, start 25 m/s) and the
+two-UAV scene from ``two_uav_far_start.yaml``'s start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from nbo_casadi.kinematics import flown_step  # noqa: E402
+from nbo_casadi.scenario import parse_scenario  # noqa: E402
+from nbo_casadi.simulation import run  # noqa: E402
+
+SCENES = ("two_uav.yaml", "three_uav.yaml", "two_uav_far_start.yaml")
+
+
+def flown_scene(name: str, air: str, args) -> dict:
+    """The scene's YAML mapping flown on JSBSim at the Aerosonde's speeds."""
+    data = yaml.safe_load((ROOT / "scenarios" / name).read_text())
+    data["uav"]["speed_min"], data["uav"]["speed_max"] = 22.0, 30.0
+    for u in data["uavs"]:
+        u["speed"] = min(max(u["speed"], 25.0), 30.0)
+    data["world"] = {"dynamics": "jsbsim", "aircraft": "aerosonde"}
+    data["steps"] = args.steps
+    if air == "gusts":
+        data["wind"] = {"velocity": list(args.wind), "gust_std": args.gust_std}
+    return data
+
+
+def step_errors(result) -> np.ndarray:
+    """(steps x UAVs, 3): position [m], heading [deg], speed [m/s] errors of every step."""
+    s, out = result.scenario, []
+    steps = list(result.steps)
+    for k in range(len(steps) - 1):
+        rec, nxt = steps[k], np.array(steps[k + 1]["uavs"])
+        gusts = rec.get("gusts")
+        for i, state in enumerate(rec["uavs"]):
+            drift = np.asarray(s.wind, float) + (0.0 if gusts is None else np.asarray(gusts[i]))
+            control = rec["decisions"][i]["control"]
+            pred, _, _ = flown_step(state, control, s, drift if any(drift) else None)
+            dh = (nxt[i, 3] - pred[3] + math.pi) % (2 * math.pi) - math.pi
+            out.append(
+                [
+                    math.hypot(*(nxt[i, :2] - pred[:2])),
+                    math.degrees(abs(dh)),
+                    abs(nxt[i, 2] - pred[2]),
+                ]
+            )
+    return np.array(out)
+
+
+def quantiles(e: np.ndarray) -> dict:
+    return {
+        name: {
+            "p50": float(np.percentile(e[:, j], 50)),
+            "p99.9": float(np.percentile(e[:, j], 99.9)),
+            "max": float(e[:, j].max()),
+        }
+        for j, name in enumerate(("position_m", "heading_deg", "speed_m_s"))
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenes", nargs="+", default=list(SCENES))
+    p.add_argument("--policies", nargs="+", default=["nbo", "greedy"])
+    p.add_argument("--airs", nargs="+", default=["calm", "gusts"], choices=["calm", "gusts"])
+    p.add_argument("--steps", type=int, default=40)
+    p.add_argument("--seeds", type=int, default=2, help="runs per scene, policy and air")
+    p.add_argument("--gust-std", type=float, default=1.0, help="wind.gust_std [m/s]")
+    p.add_argument("--wind", type=float, nargs=2, default=(3.0, 0.0), help="wind.velocity")
+    p.add_argument("--json", type=Path)
+    args = p.parse_args(argv)
+    report = {"args": {k: v for k, v in vars(args).items() if k != "json"}, "airs": {}}
+    for air in args.airs:
+        errors, wall = [], 0.0
+        for name in args.scenes:
+            for policy in args.policies:
+                for seed in range(args.seeds):
+                    sc = parse_scenario(flown_scene(name, air, args), name, {"policy": policy})
+                    t0 = time.perf_counter()
+                    r = run(sc, seed=seed)
+                    wall += time.perf_counter() - t0
+                    errors.append(step_errors(r))
+        e = np.concatenate(errors)
+        T = 1.0
+        q = quantiles(e)
+        q["steps"] = int(len(e))
+        q["drift_speed_bound_m_s"] = q["position_m"]["max"] / T
+        q["wall_time_s"] = wall
+        report["airs"][air] = q
+        print(f"{air}: {len(e)} UAV steps, run time {wall:.1f} s")
+        for k in ("position_m", "heading_deg", "speed_m_s"):
+            v = q[k]
+            print(f"  {k:12s} p50 {v['p50']:.3f}  p99.9 {v['p99.9']:.3f}  max {v['max']:.3f}")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
