@@ -151,9 +151,15 @@ def test_bad_flag_value_exits_2(tmp_path, capsys):
 
 
 def test_shipped_scenarios_load():
-    for path in sorted(p for p in Path(SCENARIOS).glob("*.yaml") if "study" not in p.name):
-        from nbo_casadi.scenario import load_scenario
+    from nbo_casadi.flight.fdm import missing
+    from nbo_casadi.scenario import ScenarioError, load_scenario
 
+    for path in sorted(p for p in Path(SCENARIOS).glob("*.yaml") if "study" not in p.name):
+        flown = "jsbsim" in path.read_text()
+        if flown and missing():  # without the flight extra the flown scenes say what is missing
+            with pytest.raises(ScenarioError, match="world.dynamics.*flight"):
+                load_scenario(path)
+            continue
         sc = load_scenario(path)
         assert sc.n_uavs >= 1 and sc.n_targets >= 1
 

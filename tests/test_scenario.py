@@ -2,6 +2,7 @@
 ScenarioError."""
 
 import math
+import os
 
 import pytest
 import yaml
@@ -150,7 +151,12 @@ def test_a_key_changes_the_model_key_exactly_when_declared_to(path):
     its field (the resolved file holds the new value)."""
     data = BASE
     if path == "world.dynamics":  # JSBSim flies only what its aircraft can: the flight scene
-        pytest.importorskip("jsbsim")
+        from nbo_casadi.flight.fdm import missing
+
+        if why := missing():
+            if os.environ.get("NBO_REQUIRE_JSBSIM") == "1":
+                pytest.fail(f"{why}, but NBO_REQUIRE_JSBSIM=1 says it is installed")
+            pytest.skip(why)
         data = {**FLIGHT, "world": {"dynamics": "kinematic"}}
     base = parse_scenario(data, "b.yaml", {"uav.min_separation": 0.0})
     k = KEYS[path]
