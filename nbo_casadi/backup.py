@@ -195,10 +195,16 @@ def outside_guarantee(scenario) -> str | None:
     """Why the world flies outside what the separation is proved for (docs/model.md, 11),
     or None inside it: the exact model, a uniform mean wind, the known lags (with the
     lag-aware protocol), and gusts of at most ``wind.gust_bound`` (with its robust margins)
-    without lags."""
+    without lags. A world flown on a flight-dynamics model (world.dynamics: jsbsim) is
+    outside it: its step is not the kinematic one."""
     sc = scenario
     if sc.min_separation <= 0 or sc.n_uavs < 2:
         return None
+    if sc.dynamics != "kinematic":
+        return (
+            f"the UAVs fly on {sc.dynamics} (world.dynamics), whose step departs from the "
+            "kinematic model the protocol assumes (docs/model.md, 16: the tracking error)"
+        )
     lags = sc.bank_time_constant > 0 or sc.speed_time_constant > 0
     gusts = sc.gust_std > 0 or (sc.gust_model == "toward-nearest" and sc.gust_bound > 0)
     if not sc.robust_separation and (lags or gusts):

@@ -241,3 +241,14 @@ def test_a_held_bank_turns_as_the_kinematic_model(jsbsim, phi_deg):
         assert math.degrees(nxt[3] - pred[3]) == pytest.approx(0.0, abs=1.5)
         assert math.hypot(*(nxt[:2] - _arc(s, phi)[:2])) < 0.5
     assert u.bank() == pytest.approx(phi, abs=math.radians(2.0))
+
+
+def test_the_flown_world_is_outside_the_separation_guarantee(jsbsim):
+    from nbo_casadi.backup import outside_guarantee
+
+    flown = load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"))
+    assert "world.dynamics" in outside_guarantee(flown)
+    kin = load_scenario(
+        os.path.join(SCENES, "two_uav_flight.yaml"), {"world.dynamics": "kinematic"}
+    )
+    assert outside_guarantee(kin) is None
