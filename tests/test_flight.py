@@ -149,7 +149,7 @@ def test_autopilot_bank_step(jsbsim):
     """0 -> 45 deg at 25 m/s: within 2 deg of the command from 1.0 s on (8 s), airspeed within
     1 m/s, height within 5 m, sideslip within 3 deg."""
     u = _uav(25.0)
-    u.autopilot.command(math.radians(45.0), 25.0, 25.0)
+    u.autopilot.command(math.radians(45.0), 25.0)
     for n in range(800):
         u.tick()
         m = u.measured()
@@ -165,7 +165,7 @@ def test_autopilot_speed_step(jsbsim, v0, v1):
     """Airspeed steps wings level: within 0.5 m/s of the command from 1.5 s on (8 s), the
     bank within 1 deg, the height within 5 m."""
     u = _uav(v0)
-    u.autopilot.command(0.0, v1, v0)
+    u.autopilot.command(0.0, v1)
     for n in range(800):
         u.tick()
         m = u.measured()

@@ -14,7 +14,10 @@ errors are
     heading   |wrap(theta_{k+1} - theta_hat)|  [deg]
     speed     |V_{k+1} - V_hat|  [m/s]
 
-reported as p50, p99.9 and max over the steps of each air (calm, or ``--gust-std`` sigma
+With ``--bank-time-constant`` tau_phi > 0 the prediction is the lagged step of
+:func:`nbo_casadi.kinematics.flown_step` from the FDM's flown bank (and the planners plan
+with that lag). Reported as p50, p99.9 and max over the steps of each air (calm, or
+``--gust-std`` sigma
 Gauss-Markov gusts and a ``--wind`` mean wind flown as the FDM's wind). Scenes: the paper's
 two- and three-UAV scenes at the Aerosonde's speeds (Vmin 22 m/s, start 25 m/s) and the
 two-UAV scene from ``two_uav_far_start.yaml``'s start.
@@ -50,6 +53,8 @@ def flown_scene(name: str, air: str, args) -> dict:
         u["speed"] = min(max(u["speed"], 25.0), 30.0)
     data["world"] = {"dynamics": "jsbsim", "aircraft": "aerosonde"}
     data["steps"] = args.steps
+    if args.bank_time_constant > 0:  # the kinematic model's bank lag, fed the flown bank
+        data["uav"]["bank_time_constant"] = args.bank_time_constant
     if air == "gusts":
         data["wind"] = {"velocity": list(args.wind), "gust_std": args.gust_std}
     return data
@@ -65,7 +70,9 @@ def step_errors(result) -> np.ndarray:
         for i, state in enumerate(rec["uavs"]):
             drift = np.asarray(s.wind, float) + (0.0 if gusts is None else np.asarray(gusts[i]))
             control = rec["decisions"][i]["control"]
-            pred, _, _ = flown_step(state, control, s, drift if any(drift) else None)
+            bank = rec["flown_banks"][i] if "flown_banks" in rec else 0.0
+            ref = rec["speed_refs"][i] if "speed_refs" in rec else None
+            pred, _, _ = flown_step(state, control, s, drift if any(drift) else None, bank, ref)
             dh = (nxt[i, 3] - pred[3] + math.pi) % (2 * math.pi) - math.pi
             out.append(
                 [
@@ -97,6 +104,12 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=2, help="runs per scene, policy and air")
     p.add_argument("--gust-std", type=float, default=1.0, help="wind.gust_std [m/s]")
     p.add_argument("--wind", type=float, nargs=2, default=(3.0, 0.0), help="wind.velocity")
+    p.add_argument(
+        "--bank-time-constant",
+        type=float,
+        default=0.0,
+        help="uav.bank_time_constant tau_phi [s] of the prediction (and the planners)",
+    )
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     report = {"args": {k: v for k, v in vars(args).items() if k != "json"}, "airs": {}}

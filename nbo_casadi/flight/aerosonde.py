@@ -70,6 +70,17 @@ def pitch_trim_elevator(alpha):
     return -(CM0 + CM_A * alpha) / CM_DE
 
 
+def linear_trim(V: float, bank: float, rho: float, g: float) -> tuple[float, float]:
+    """(alpha, de) of the level turn in the attached-flow model (sigma = 0, thrust's lift
+    F_p sin(alpha) neglected): with de = -(Cm0 + Cm_a alpha) / Cm_de the lift coefficient is
+    linear in alpha, C_L = A + B alpha, A = C_L0 - C_L_de Cm0 / Cm_de,
+    B = C_La - C_L_de Cm_a / Cm_de, so alpha = (n m g / (q S) - A) / B."""
+    a = CL0 - CL_DE * CM0 / CM_DE
+    b = CL_A - CL_DE * CM_A / CM_DE
+    alpha = (MASS * g / (math.cos(bank) * 0.5 * rho * V * V * S) - a) / b
+    return alpha, -(CM0 + CM_A * alpha) / CM_DE
+
+
 def thrust(dt: float, V: float, rho: float) -> float:
     """F_p [N] (4.18)."""
     return 0.5 * rho * S_PROP * C_PROP * ((K_MOTOR * dt) ** 2 - V * V)

@@ -20,15 +20,17 @@ zeta the damping, omega the natural frequency):
     pitch    de = de* + kp_th (th_c - th) - kd_th (q - q_turn)                        (6.22)
              kp_th = de_max / e_th_max sign(a_th3),  omega_th = sqrt(a_th2 + kp_th a_th3)
              kd_th = (2 zeta_th omega_th - a_th1) / a_th3,  K_th = kp_th a_th3 / omega_th^2
-    altitude th_c = th* + kp_h (h_c - h) + ki_h int(h_c - h)                         (6.24)
+    altitude th_c = th* + kp_h (h_c - h) + ki_h int(h_c - h) - kd_h h'                (6.24)
              omega_h = omega_th / W_h,  kp_h = 2 zeta_h omega_h / (K_th V*),
-             ki_h = omega_h^2 / (K_th V*)
+             ki_h = omega_h^2 / (K_th V*); kd_h (climb-rate damping) tuned on the FDM
     airspeed dt = dt* + kp_V (V_c - V) + ki_V int(V_c - V)                           (6.31)
              kp_V = (2 zeta_V omega_V - a_V1) / a_V2,  ki_V = omega_V^2 / a_V2
     sideslip dr = -kp_beta beta - ki_beta int(beta)                                  (6.14)
 
-(*: the trim of :func:`nbo_casadi.flight.aerosonde.trim` at the commanded speed and bank,
-feed-forward; th* = alpha* cos(phi_c), the pitch of a level turn; q_turn = (g / V) tan(phi)
+(*: feed-forward: the throttle of :func:`nbo_casadi.flight.aerosonde.trim` at the commanded
+speed and bank; alpha* and de* of :func:`nbo_casadi.flight.aerosonde.linear_trim` at the
+flown airspeed and bank, every tick, and th* = alpha* cos(phi), the pitch of a level turn;
+q_turn = (g / V) tan(phi)
 sin(phi) cos(th), the body pitch rate of a level turn at the flown bank, which the damper
 must not fight.) The sideslip loop closes
 through the yaw moment (C_n_dr < 0: dr < 0 yaws right and takes out beta > 0), not through
@@ -58,6 +60,7 @@ class Design:
     zeta_theta: float = 0.9
     bandwidth_h: float = 8.0  # W_h: altitude loop omega_theta / W_h
     zeta_h: float = 1.0
+    kd_h: float = 0.1  # rad per m/s of climb rate: the altitude loop's damping
     omega_v: float = 1.5  # rad/s: airspeed loop
     zeta_v: float = 1.0
     kp_beta: float = 2.0  # rad of rudder per rad of sideslip
@@ -75,6 +78,7 @@ class Gains:
     kd_theta: float
     kp_h: float
     ki_h: float
+    kd_h: float
     kp_v: float
     ki_v: float
     kp_beta: float
@@ -115,7 +119,7 @@ def design(d: Design = Design()) -> Gains:
     a_v2 = rho * ac.S_PROP * ac.C_PROP * ac.K_MOTOR**2 * t.throttle / ac.MASS
     kp_v = (2 * d.zeta_v * d.omega_v - a_v1) / a_v2
     ki_v = d.omega_v**2 / a_v2
-    return Gains(kp_phi, d.ki_phi, kd_phi, kp_th, kd_th, kp_h, ki_h, kp_v, ki_v, d.kp_beta,
+    return Gains(kp_phi, d.ki_phi, kd_phi, kp_th, kd_th, kp_h, ki_h, d.kd_h, kp_v, ki_v, d.kp_beta,
                  d.ki_beta)  # fmt: skip
 
 
@@ -129,6 +133,7 @@ class Measured:
     pitch_rate: float  # q
     airspeed: float  # V_a
     altitude: float  # h
+    climb_rate: float  # h' [m/s]
     sideslip: float  # beta
 
 
@@ -154,15 +159,12 @@ class Autopilot:
         self.k, self.altitude, self.rho, self.g = gains, altitude, rho, g
         self.i_phi = self.i_h = self.i_v = self.i_beta = 0.0
         self.bank_cmd, self.speed_cmd = 0.0, None
-        self.trim: ac.Trim | None = None
+        self.throttle_ff = 0.0
 
-    def command(self, bank: float, speed: float, airspeed: float | None = None) -> None:
-        """Hold ``bank`` [rad] and airspeed ``speed`` [m/s] from now on; the feed-forward is
-        the trim (:func:`nbo_casadi.flight.aerosonde.trim`) at that bank, of the pitch at the
-        present ``airspeed`` (default: ``speed``) and of the throttle at ``speed``."""
+    def command(self, bank: float, speed: float) -> None:
+        """Hold ``bank`` [rad] and airspeed ``speed`` [m/s] from now on; the throttle's
+        feed-forward is the trim (:func:`nbo_casadi.flight.aerosonde.trim`) there."""
         self.bank_cmd, self.speed_cmd = bank, speed
-        now = speed if airspeed is None else airspeed
-        self.trim = self._trim(now, bank)
         self.throttle_ff = self._trim(speed, bank).throttle
 
     def _trim(self, V: float, bank: float) -> ac.Trim:
@@ -175,19 +177,23 @@ class Autopilot:
 
     def tick(self, m: Measured, dt: float) -> Surfaces:
         """One tick of every loop (module docstring) from the measurement ``m``."""
-        k, t = self.k, self.trim
+        k = self.k
         e_phi = self.bank_cmd - m.bank
         da = k.kp_phi * e_phi + k.ki_phi * self.i_phi - k.kd_phi * m.roll_rate
         if abs(e_phi) < math.radians(5.0):  # integrate near the command only (anti-windup)
             self.i_phi = _clip(self.i_phi + e_phi * dt, ac.SURFACE_MAX / max(k.ki_phi, 1e-9))
 
         e_h = self.altitude - m.altitude
-        theta_ff = t.alpha * math.cos(self.bank_cmd)
-        theta_c = theta_ff + k.kp_h * e_h + k.ki_h * self.i_h
+        # the level turn's alpha and elevator at the flown airspeed and bank, every tick
+        bank = _clip(m.bank, math.radians(60.0))
+        alpha_ff, de_ff = ac.linear_trim(max(m.airspeed, 1.0), bank, self.rho, self.g)
+        theta_c = (
+            alpha_ff * math.cos(bank) + k.kp_h * e_h + k.ki_h * self.i_h - k.kd_h * m.climb_rate
+        )
         theta_c = _clip(theta_c, math.radians(30.0))
         # the damper acts on q less a level turn's own q = (g / V) tan(phi) sin(phi) cos(theta)
         q_turn = self.g / m.airspeed * math.tan(m.bank) * math.sin(m.bank) * math.cos(m.pitch)
-        de = t.elevator + k.kp_theta * (theta_c - m.pitch) - k.kd_theta * (m.pitch_rate - q_turn)
+        de = de_ff + k.kp_theta * (theta_c - m.pitch) - k.kd_theta * (m.pitch_rate - q_turn)
         if abs(theta_c) < math.radians(30.0):
             self.i_h = _clip(self.i_h + e_h * dt, math.radians(20.0) / max(k.ki_h, 1e-9))
 

@@ -115,6 +115,7 @@ class FlownUAV:
             f["velocities/q-rad_sec"],
             f["velocities/vt-fps"] * FT,
             f["position/h-sl-ft"] * FT,
+            -f["velocities/v-down-fps"] * FT,
             f["aero/beta-rad"],
         )
 
@@ -147,7 +148,7 @@ class FlownUAV:
         self.set_wind((0.0, 0.0) if drift is None else drift)
         ticks = int(round(T / self.dt))
         end_ref = float(np.clip(self.speed_ref + f_cmd * T, v_min, v_max))
-        self.autopilot.command(-phi, end_ref, self.measured().airspeed)
+        self.autopilot.command(-phi, end_ref)
         for n in range(1, ticks + 1):
             self.autopilot.set_speed(float(np.clip(self.speed_ref + f_cmd * n * self.dt,
                                                    v_min, v_max)))  # fmt: skip
