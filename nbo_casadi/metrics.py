@@ -22,7 +22,10 @@
   whether the start was recoverable (``recoverable_start``: every pair certified, docs/model.md,
   11; None with no separation), the steps with an uncertified pair (``uncertified_steps``) and
   the decisions that flew their backup circle instead of the plan (``backup_decisions``) or
-  a blend between the two (``blended_decisions``).
+  a blend between the two (``blended_decisions``);
+- with sensing on (docs/model.md, 4a): ``track_swaps``, per agent and step the tracks whose
+  assigned truth (the least-squared-distance assignment of tracks to targets) changed since
+  the step before, summed; ``missed_detections`` and ``false_alarms`` over all scans.
 """
 
 from __future__ import annotations
@@ -128,6 +131,29 @@ def track_metrics(truth: np.ndarray, means: np.ndarray, covs: np.ndarray, p: flo
     return float(np.mean(g)), float(np.mean(o)), float(np.mean(trace))
 
 
+def track_assignment(truth: np.ndarray, estimates: np.ndarray) -> list[int]:
+    """The truth each track follows at one step: the assignment of an agent's M tracks
+    (M, 4) to the M true targets (M, 4) that minimises the summed squared position
+    distance."""
+    d = np.asarray(estimates)[:, None, 0:2] - np.asarray(truth)[None, :, 0:2]
+    return assignment(np.sum(d * d, axis=-1)).tolist()
+
+
+def track_swaps(assignments: Sequence[Sequence[Sequence[int]]]) -> int:
+    """Swaps over a run: per agent, the tracks whose assigned truth (:func:`track_assignment`)
+    differs from the step before; before step 0 track m follows target m (the common prior
+    is drawn about each target). ``assignments[k][a]``: step k, agent a."""
+    count, previous = 0, None
+    for step in assignments:
+        step = np.asarray(step)
+        before = (
+            np.arange(step.shape[1])[None].repeat(len(step), 0) if previous is None else previous
+        )
+        count += int(np.sum(step != before))
+        previous = step
+    return count
+
+
 def summarize(step_log: Sequence[dict]) -> dict:
     """Run metrics from the per-step log written by :func:`nbo_casadi.simulation.run`."""
     errors = [s["location_error"] for s in step_log]
@@ -181,6 +207,21 @@ def summarize(step_log: Sequence[dict]) -> dict:
             0.0 < (d.get("blend") or 1.0) < 1.0 for s in step_log for d in s["decisions"]
         ),
         **_network_faults(step_log),
+        **_sensing(step_log),
+    }
+
+
+def _sensing(step_log: Sequence[dict]) -> dict:
+    """With sensing on (steps carry ``detections``): ``track_swaps`` (:func:`track_swaps`),
+    ``missed_detections`` and ``false_alarms`` over the run's scans; absent otherwise."""
+    if not step_log or "detections" not in step_log[0]:
+        return {}
+    n_targets = len(step_log[0]["targets"])
+    scans = [d["origin"] for s in step_log for d in s["detections"]]
+    return {
+        "track_swaps": track_swaps([s["track_assignment"] for s in step_log]),
+        "missed_detections": sum(n_targets - sum(o >= 0 for o in scan) for scan in scans),
+        "false_alarms": sum(sum(o < 0 for o in scan) for scan in scans),
     }
 
 

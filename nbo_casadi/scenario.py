@@ -186,6 +186,12 @@ class Scenario:
         "planner.wind_aware", bool, True,
         "plan in the air mass of the mean wind (false: as if the air were calm)",
     )  # fmt: skip
+    sensing_aware: bool = key(
+        "planner.sensing_aware", bool, True,
+        "book each update at its expected detection probability and, with clutter, its "
+        "PDA information reduction (false: as if every target were always detected)",
+        model=True,
+    )  # fmt: skip
     robust_separation: bool = key(
         "planner.robust_separation", bool, True,
         "keep the separation for gusts up to wind.gust_bound, or for the autopilot's lags "
@@ -254,6 +260,32 @@ class Scenario:
     bearing_std: float = key(
         "sensor.bearing_std", float, 0.01 * math.pi, "sigma_b [rad]",
         bounds=(1e-6, math.pi), model=True,
+    )  # fmt: skip
+    max_range: float = key(
+        "sensor.max_range", float, 0.0,
+        "R_max [m]: ground range beyond which nothing is detected (0 = no limit)",
+        bounds=(0.0, 1e7), model=True,
+    )  # fmt: skip
+    range_falloff: float = key(
+        "sensor.range_falloff", float, 100.0,
+        "w [m]: Pd falls smoothly from pd0 at R_max - w to 0 at R_max (docs/model.md, 4a)",
+        bounds=(0.0, 1e7), open="lo", model=True,
+    )  # fmt: skip
+    detection_probability: float = key(
+        "sensor.detection_probability", float, 1.0,
+        "pd0: probability of detecting a target in range", bounds=(0.0, 1.0), model=True,
+    )  # fmt: skip
+    clutter_rate: float = key(
+        "sensor.clutter_rate", float, 0.0,
+        "lambda: mean false alarms per scan (Poisson), uniform over the footprint (the disk "
+        "of sensor.max_range, which it needs); > 0 makes detections unlabelled",
+        bounds=(0.0, 1000.0), model=True,
+    )  # fmt: skip
+    gate_probability: float = key(
+        "tracker.gate_probability", float, 0.99,
+        "P_G: the chi-square gate (2 dof) holds a detection of the target with this "
+        "probability; used when detections are unlabelled",
+        bounds=(0.0, 1.0), open="both",
     )  # fmt: skip
     q_tilde: float = key(
         "target_motion.process_noise", float, 0.05, "q_tilde [m^2/s^3]",
@@ -379,6 +411,18 @@ class Scenario:
             (k.path.partition(".")[2], getattr(self, f)) for f, k in FIELDS.items()
             if k.section == "solver"
         )  # fmt: skip
+
+    @property
+    def sensing(self) -> bool:
+        """Whether the sensor misses or sees false alarms: a range limit, pd0 < 1 or clutter
+        (else every target is detected at every step, labelled)."""
+        return self.max_range > 0 or self.detection_probability < 1.0 or self.clutter_rate > 0
+
+    @property
+    def unlabelled(self) -> bool:
+        """Whether detections come without their target (with clutter): the tracker
+        associates them."""
+        return self.clutter_rate > 0
 
     @property
     def booking_delay(self) -> int:
@@ -707,6 +751,13 @@ def parse_scenario(
         )
     if resolved["world.dynamics"] == "jsbsim":
         _check_flight(source, resolved)
+    if resolved["sensor.clutter_rate"] > 0 and resolved["sensor.max_range"] == 0:
+        _fail(
+            source,
+            "sensor.clutter_rate",
+            "needs sensor.max_range > 0: false alarms fall uniformly over the footprint, the "
+            "disk of that radius",
+        )
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")
     if resolved["planner.budget_beta_max"] < resolved["planner.budget_beta_min"]:

@@ -1,6 +1,7 @@
 """The receding-horizon simulation (docs/model.md, 8).
 
-    1. every UAV measures every target (truth + noise with R at its own position);
+    1. every UAV scans: measures every target (truth + noise with R at its own position),
+       or with sensing on detects each with Pd and reports false alarms (docs/model.md, 4a);
     2. every agent updates its own tracks with its measurement and the messages that arrived;
     3. every agent plans from its own view (its tracks and the known UAV states);
     4. with a minimum separation, every agent keeps or withdraws its proposal by the
@@ -31,12 +32,18 @@ import numpy as np
 from . import backup, wind
 from .budget import CommBudget
 from .kinematics import flown_step
-from .metrics import location_error, nearest_uav_distance, summarize, track_metrics
+from .metrics import (
+    location_error,
+    nearest_uav_distance,
+    summarize,
+    track_assignment,
+    track_metrics,
+)
 from .network import comm_graph, shortest_path
 from .parallel import plan_views
 from .policies import AgentView, Decision, Planner, make_planner
 from .scenario import Scenario
-from .sensor import measure, measurement_covariance
+from .sensor import detection_probability, footprint_points, measure, measurement_covariance
 from .separation import closest_point
 from .targets import cv_model, target_step
 from .tracker import Observation, Tracker
@@ -112,17 +119,56 @@ def observe(
     rng: np.random.Generator,
 ) -> Observation:
     """Step 1 for one UAV: measure every target; R drawn at the truth, reported at z."""
+    return scan(scenario, step, sensor, uav_state, targets, rng)[0]
+
+
+def scan(
+    scenario: Scenario,
+    step: int,
+    sensor: int,
+    uav_state: np.ndarray,
+    targets: np.ndarray,
+    rng: np.random.Generator,
+) -> tuple[Observation, np.ndarray]:
+    """Step 1 for one UAV, with what only the world knows: the scan's Observation and the
+    origin of each row (its target, -1 a false alarm). Without :attr:`Scenario.sensing`
+    every target is measured and labelled, drawing only its noise. With it, target m is
+    detected when u < Pd(rho_m) (u uniform, drawn first), then a Poisson(lambda) number of
+    false alarms falls uniform over the footprint (docs/model.md, 4a); with clutter the rows
+    are shuffled and unlabelled."""
     s = scenario
     uav_xy = np.asarray(uav_state[0:2], float)
-    zs, Rs = [], []
-    for chi in targets:
-        R_true = measurement_covariance(
-            chi[0:2], uav_xy, s.altitude, s.range_std_frac, s.bearing_std
-        )
-        z = measure(chi, uav_xy, R_true, rng)
+
+    def R(xy):
+        return measurement_covariance(xy, uav_xy, s.altitude, s.range_std_frac, s.bearing_std)
+
+    zs, Rs, origin = [], [], []
+    for m, chi in enumerate(targets):
+        if s.sensing:
+            pd = detection_probability(
+                chi[0:2], uav_xy, s.detection_probability, s.max_range, s.range_falloff
+            )
+            if not rng.random() < pd:
+                continue
+        z = measure(chi, uav_xy, R(chi[0:2]), rng)
         zs.append(z)
-        Rs.append(measurement_covariance(z, uav_xy, s.altitude, s.range_std_frac, s.bearing_std))
-    return Observation(step, sensor, np.array(zs), np.array(Rs), uav_xy.copy())
+        Rs.append(R(z))
+        origin.append(m)
+    if not s.sensing:
+        return Observation(step, sensor, np.array(zs), np.array(Rs), uav_xy.copy()), np.array(
+            origin, int
+        )
+    if s.clutter_rate > 0:
+        for z in footprint_points(uav_xy, s.max_range, rng.poisson(s.clutter_rate), rng):
+            zs.append(z)
+            Rs.append(R(z))
+            origin.append(-1)
+    z, Rm, origin = np.reshape(zs, (-1, 2)), np.reshape(Rs, (-1, 2, 2)), np.array(origin, int)
+    if s.unlabelled:
+        order = rng.permutation(len(z))
+        z, Rm, origin = z[order], Rm[order], origin[order]
+        return Observation(step, sensor, z, Rm, uav_xy.copy(), None, False), origin
+    return Observation(step, sensor, z, Rm, uav_xy.copy(), origin.copy()), origin
 
 
 def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView:
@@ -344,6 +390,8 @@ class RunState:
     log: list[dict] = field(default_factory=list)  # or a results.StepLog (anything appendable)
     step: int = 0
     dropped: list[dict] = field(default_factory=list)  # this step's messages too old to fuse
+    # this step's scans with each row's origin (target, -1 false alarm), with sensing on
+    detections: list[dict] | None = None
 
 
 def start(
@@ -385,6 +433,7 @@ def start(
                 F,
                 Q,
                 window=s.history + 2 + s.delay_steps,
+                gate_probability=s.gate_probability,
             ),
             deque(maxlen=s.history + 1),
             budget=CommBudget.start(s),
@@ -416,10 +465,15 @@ def sense_and_track(state: RunState) -> list[Observation]:
     that arrive now (an observation older than its tracker's window is dropped, and
     logged in the step's ``dropped_messages``; with the window of :func:`start` none is)."""
     s, world, k = state.scenario, state.world, state.step
-    observations = [
-        observe(s, k, a.index, world.uav_states[a.index], world.target_states, state.rng)
+    scans = [
+        scan(s, k, a.index, world.uav_states[a.index], world.target_states, state.rng)
         for a in state.agents
     ]
+    observations = [obs for obs, _ in scans]
+    if s.sensing:  # the world's record of each scan, for the log and the figures
+        state.detections = [
+            {"z": obs.z.tolist(), "origin": origin.tolist()} for obs, origin in scans
+        ]
     arriving = [m for m in state.in_flight if m[0] == k]
     state.in_flight = [m for m in state.in_flight if m[0] != k]
     state.dropped = []
@@ -575,6 +629,14 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         ],
         "messages": messages,
         **({"dropped_messages": state.dropped} if state.dropped else {}),
+        **(
+            {}
+            if state.detections is None
+            else {
+                "detections": state.detections,
+                "track_assignment": [track_assignment(world.target_states, m) for m in means],
+            }
+        ),
         **({"comm_budget": budgets} if budgets else {}),
         "decisions": [decision_record(a.index, d) for a, d in zip(agents, decisions, strict=True)],
         "location_error": location_error(world.target_states, means),

@@ -11,6 +11,18 @@ Covariance update in the 2x2-innovation form (no 4x4 inverse):
 
 The filter uses the R that travels with each observation: R evaluated at the measured
 position z and the sensing UAV's position (the agent cannot know the true target position).
+
+Missed detections and clutter (docs/model.md, 7a). An observation holds the detections of
+one scan: labelled (each row names its target; a target not named was missed and only
+predicts), or unlabelled (with false alarms) and associated to the M tracks, whose number
+is known, by global nearest neighbour within a chi-square gate:
+
+    d2_mi = (z_i - H x_m)^T S_mi^-1 (z_i - H x_m),   S_mi = H P_m H^T + R_i,
+    gated: d2_mi < gamma = -2 ln(1 - P_G)   (the chi-square quantile, 2 dof),
+    min over one-to-one partial maps a: sum_{(m, i) in a} d2_mi + gamma (M - |a|),
+
+a track left out predicts only. A received observation goes through the same association
+against the receiver's own tracks, and a re-filter (out-of-sequence) associates again.
 """
 
 from __future__ import annotations
@@ -21,17 +33,64 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backend import matrix
+from .metrics import assignment
 
 
 @dataclass(frozen=True)
 class Observation:
-    """One UAV's measurement of every target at one step: what a message carries."""
+    """One UAV's scan at one step: what a message carries. ``z`` and ``R`` hold one row per
+    detection (none: nothing was detected, a valid scan). Row m is target m when ``targets``
+    is None (every target detected, labelled); else ``targets[i]`` is row i's target; with
+    ``labelled`` false the rows name no target and the receiver associates them."""
 
     step: int
     sensor: int  # index of the UAV that made it
-    z: np.ndarray  # (M, 2) measured positions
-    R: np.ndarray  # (M, 2, 2) their noise covariances
+    z: np.ndarray  # (K, 2) measured positions
+    R: np.ndarray  # (K, 2, 2) their noise covariances
     position: np.ndarray  # (2,) the sensing UAV's position at that step
+    targets: np.ndarray | None = None  # (K,) each row's target; None: row m is target m
+    labelled: bool = True  # False: unlabelled detections (clutter among them)
+
+    def rows_of(self) -> list[tuple[int, int]]:
+        """(row, target) of a labelled scan."""
+        if self.targets is None:
+            return [(m, m) for m in range(len(self.z))]
+        return [(i, int(m)) for i, m in enumerate(self.targets)]
+
+
+def gate_threshold(gate_probability: float) -> float:
+    """gamma = -2 ln(1 - P_G): the chi-square quantile of 2 degrees of freedom."""
+    return -2.0 * float(np.log1p(-gate_probability))
+
+
+def mahalanobis2(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """d2[m, i] = (z_i - H x_m)^T (H P_m H^T + R_i)^-1 (z_i - H x_m); x (M, 4), P (M, 4, 4),
+    z (K, 2), R (K, 2, 2)."""
+    d2 = np.empty((len(x), len(z)))
+    for m in range(len(x)):
+        for i in range(len(z)):
+            nu = z[i] - x[m, 0:2]
+            d2[m, i] = nu @ np.linalg.solve(P[m, 0:2, 0:2] + R[i], nu)
+    return d2
+
+
+def gnn_associate(d2: np.ndarray, gamma: float) -> list[tuple[int, int]]:
+    """Global nearest neighbour: the one-to-one partial map of tracks m to detections i,
+    each pair within the gate (d2 < gamma), that minimises sum d2 + gamma (unassigned
+    tracks); returns its (m, i) pairs sorted by m. Solved as a square assignment with one
+    "missed" column per track (cost gamma) and one "unused" row per detection (cost 0)."""
+    n_t, n_d = d2.shape
+    if n_t == 0 or n_d == 0:
+        return []
+    big = 1e6 * (gamma + 1.0) * (n_t + n_d)  # forbids a pair outside the gate
+    n = n_t + n_d
+    cost = np.zeros((n, n))
+    cost[:n_t, :n_d] = np.where(d2 < gamma, d2, big)
+    cost[:n_t, n_d:] = np.where(np.eye(n_t, dtype=bool), gamma, big)
+    cost[n_t:, n_d:] = 0.0  # an unused detection meets an unused "missed" column
+    cost[n_t:, :n_d] = 0.0
+    col = assignment(cost)
+    return [(m, int(col[m])) for m in range(n_t) if col[m] < n_d and d2[m, col[m]] < gamma]
 
 
 def innovation_inverse(S):
@@ -77,8 +136,19 @@ class _StepRecord:
 class Tracker:
     """One agent's tracks of all M targets, with a sliding window for exact OOS fusion."""
 
-    def __init__(self, x0: np.ndarray, P0: np.ndarray, F: np.ndarray, Q: np.ndarray, window: int):
+    def __init__(
+        self,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        F: np.ndarray,
+        Q: np.ndarray,
+        window: int,
+        gate_probability: float = 0.99,
+    ):
         self.F, self.Q = F, Q
+        self.gamma = gate_threshold(gate_probability)
+        # per step: the (target, row) pairs each sensor's scan was fused with (last filter)
+        self.associations: dict[int, dict[int, list[tuple[int, int]]]] = {}
         self._x0, self._P0 = np.array(x0, float), np.array(P0, float)
         self._records: deque[_StepRecord] = deque(maxlen=max(window, 1))
 
@@ -155,7 +225,17 @@ class Tracker:
                 rec.x_prior = np.array([p[0] for p in pred])
                 rec.P_prior = np.array([p[1] for p in pred])
             x, P = rec.x_prior.copy(), rec.P_prior.copy()
+            used = {}
             for obs in sorted(rec.observations, key=lambda o: o.sensor):
-                for m in range(len(x)):
-                    x[m], P[m] = kalman_update(x[m], P[m], obs.z[m], obs.R[m])
+                if obs.labelled:
+                    pairs = [(m, i) for i, m in obs.rows_of()]
+                else:
+                    pairs = gnn_associate(mahalanobis2(x, P, obs.z, obs.R), self.gamma)
+                for m, i in pairs:
+                    x[m], P[m] = kalman_update(x[m], P[m], obs.z[i], obs.R[i])
+                used[obs.sensor] = pairs
             rec.x_post, rec.P_post = x, P
+            self.associations[rec.step] = used
+        first = self._records[0].step
+        for old in [k for k in self.associations if k < first]:
+            del self.associations[old]

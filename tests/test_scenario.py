@@ -158,7 +158,11 @@ def test_a_key_changes_the_model_key_exactly_when_declared_to(path):
                 pytest.fail(f"{why}, but NBO_REQUIRE_JSBSIM=1 says it is installed")
             pytest.skip(why)
         data = {**FLIGHT, "world": {"dynamics": "kinematic"}}
-    base = parse_scenario(data, "b.yaml", {"uav.min_separation": 0.0})
+    # clutter falls over the footprint: it needs a range limit, in both
+    fixed = {"uav.min_separation": 0.0}
+    if path == "sensor.clutter_rate":
+        fixed["sensor.max_range"] = 500.0
+    base = parse_scenario(data, "b.yaml", fixed)
     k = KEYS[path]
     if k.choices is not None and len(k.choices) == 1:  # one choice (world.aircraft): no other
         section, _, sub = path.rpartition(".")
@@ -170,7 +174,7 @@ def test_a_key_changes_the_model_key_exactly_when_declared_to(path):
         value = 25.0
     if path in ("n_uavs", "n_targets"):
         value = 2  # the count that is listed (the file declares it already)
-    changed = parse_scenario(data, "b.yaml", {"uav.min_separation": 0.0, path: value})
+    changed = parse_scenario(data, "b.yaml", {**fixed, path: value})
     assert (changed.to_dict()[section] if section else changed.to_dict())[sub] == value
     assert (changed.model_key() != base.model_key()) == k.model, path
     assert changed != base or path in ("n_uavs", "n_targets")

@@ -1,0 +1,380 @@
+"""Sensing as real sensors do (docs/model.md, 4a and 7a): detection probability and range,
+clutter, chi-square gating and global-nearest-neighbour association, against brute force
+and Stone Soup."""
+
+import datetime
+import itertools
+import os
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from nbo_casadi.scenario import ScenarioError, load_scenario
+from nbo_casadi.sensor import detection_probability, footprint_points, smoothstep
+from nbo_casadi.simulation import run, scan, sense_and_track, start
+from nbo_casadi.targets import cv_model
+from nbo_casadi.tracker import (
+    Observation,
+    Tracker,
+    gate_threshold,
+    gnn_associate,
+    kalman_update,
+    mahalanobis2,
+)
+
+from .conftest import SCENARIOS
+
+
+def scene(name="two_uav", **keys):
+    return load_scenario(SCENARIOS / f"{name}.yaml", {"steps": 4, **keys})
+
+
+# ----- the detection probability ---------------------------------------------------------------
+def test_pd_is_pd0_inside_zero_beyond_and_the_smoothstep_between():
+    pd0, R, w = 0.8, 500.0, 100.0
+    uav = np.zeros(2)
+
+    def pd(rho):
+        return detection_probability(np.array([rho, 0.0]), uav, pd0, R, w)
+
+    assert pd(0.0) == pytest.approx(pd0) and pd(399.0) == pytest.approx(pd0)
+    assert pd(500.0) == 0.0 and pd(5e4) == 0.0
+    t = (R - 430.0) / w  # hand value of the quintic smoothstep at t = 0.7
+    assert pd(430.0) == pytest.approx(pd0 * t**3 * (10 - 15 * t + 6 * t * t), rel=1e-9)
+    assert smoothstep(0.5) == pytest.approx(0.5)
+    assert detection_probability(np.array([1e5, 0.0]), uav, 0.3, 0.0, 100.0) == 0.3  # no limit
+
+
+def test_pd_is_the_same_on_numbers_and_casadi_and_twice_smooth():
+    xy = ca.SX.sym("xy", 2)
+    pd = detection_probability(xy, ca.DM([10.0, -20.0]), 0.9, 500.0, 150.0)
+    d1 = ca.gradient(pd, xy)
+    f = ca.Function("f", [xy], [pd, d1, ca.hessian(pd, xy)[0]])
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        p = rng.uniform(-600, 600, 2)
+        value = detection_probability(p, np.array([10.0, -20.0]), 0.9, 500.0, 150.0)
+        assert float(f(p)[0]) == pytest.approx(value, rel=1e-12, abs=1e-15)
+    # across both knots (rho = R - w and rho = R) the gradient and Hessian are continuous
+    for rho in (350.0, 500.0):
+        a, b = f([10.0 + rho - 1e-6, -20.0]), f([10.0 + rho + 1e-6, -20.0])
+        assert np.allclose(np.array(a[1]), np.array(b[1]), atol=1e-8)
+        assert np.allclose(np.array(a[2]), np.array(b[2]), atol=1e-6)
+
+
+def test_footprint_points_fill_the_disk_uniformly():
+    pts = footprint_points(np.array([100.0, -50.0]), 300.0, 20000, np.random.default_rng(1))
+    rho = np.hypot(pts[:, 0] - 100.0, pts[:, 1] + 50.0)
+    assert rho.max() <= 300.0
+    # area-uniform: P(rho < r) = (r / R)^2
+    assert np.mean(rho < 150.0) == pytest.approx(0.25, abs=0.01)
+    assert np.mean(pts[:, 0] > 100.0) == pytest.approx(0.5, abs=0.01)
+
+
+# ----- the keys --------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("sensor.detection_probability", 1.5),
+        ("sensor.detection_probability", -0.1),
+        ("sensor.max_range", -1.0),
+        ("sensor.range_falloff", 0.0),
+        ("sensor.clutter_rate", -1.0),
+        ("tracker.gate_probability", 1.0),
+    ],
+)
+def test_a_bad_sensing_value_is_refused_naming_its_key(key, value):
+    with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
+        scene(**{key: value})
+
+
+def test_clutter_needs_a_footprint():
+    with pytest.raises(ScenarioError, match=r"sensor\.clutter_rate.*sensor\.max_range"):
+        scene(**{"sensor.clutter_rate": 1.0})
+
+
+def test_the_cli_exits_2_on_a_bad_detection_probability(tmp_path, capsys):
+    from nbo_casadi.cli import solve_main
+
+    argv = [str(SCENARIOS / "two_uav.yaml"), "--set", "sensor.detection_probability=2"]
+    assert solve_main([*argv, "--out", str(tmp_path)]) == 2
+    assert "sensor.detection_probability" in capsys.readouterr().err
+
+
+# ----- the world -------------------------------------------------------------------------------
+def test_pd_zero_never_fuses_a_measurement():
+    sc = scene(**{"sensor.detection_probability": 0.0})
+    state = start(sc, policy="greedy")
+    F, Q = state.F, state.Q
+    x = state.agents[0].tracker._x0.copy()
+    P = state.agents[0].tracker._P0.copy()
+    from nbo_casadi.simulation import act, plan_all
+
+    for k in range(4):
+        if k:
+            x = np.einsum("ij,mj->mi", F, x)
+            P = np.einsum("ij,mjk,lk->mil", F, P, F) + Q
+            P = 0.5 * (P + np.transpose(P, (0, 2, 1)))
+        observations = sense_and_track(state)
+        assert all(len(o.z) == 0 for o in observations)
+        for a in state.agents:  # prediction only, whatever the messages
+            np.testing.assert_allclose(a.tracker.means, x, rtol=1e-12, atol=1e-9)
+            np.testing.assert_allclose(a.tracker.covariances, P, rtol=1e-12, atol=1e-9)
+        act(state, plan_all(state))
+
+
+def test_a_target_beyond_max_range_is_never_detected_one_inside_always():
+    sc = scene(**{"sensor.max_range": 400.0, "sensor.range_falloff": 100.0})
+    uav = np.array([0.0, 0.0, 20.0, 0.0])
+    targets = np.array([[400.5, 0.0, 0.0, 0.0], [0.0, 299.0, 0.0, 0.0], [-900.0, 0, 0, 0]])
+    rng = np.random.default_rng(5)
+    for k in range(500):
+        obs, origin = scan(sc, k, 0, uav, targets, rng)
+        assert list(origin) == [1] and obs.labelled and list(obs.targets) == [1]
+
+
+def test_detections_in_the_falloff_come_at_the_rate_pd():
+    sc = scene(**{"sensor.max_range": 400.0, "sensor.detection_probability": 0.9})
+    uav = np.array([0.0, 0.0, 20.0, 0.0])
+    targets = np.array([[350.0, 0.0, 0.0, 0.0]])
+    rng = np.random.default_rng(6)
+    n = sum(len(scan(sc, k, 0, uav, targets, rng)[1]) for k in range(4000))
+    pd = detection_probability(targets[0, :2], uav[:2], 0.9, 400.0, 100.0)
+    assert n / 4000 == pytest.approx(pd, abs=3 * np.sqrt(pd * (1 - pd) / 4000))
+
+
+def test_clutter_is_poisson_in_the_footprint_and_unlabelled():
+    sc = scene(**{"sensor.max_range": 300.0, "sensor.clutter_rate": 3.0})
+    uav = np.array([50.0, 0.0, 20.0, 0.0])
+    targets = np.array([[50.0, 100.0, 0.0, 0.0]])
+    rng = np.random.default_rng(7)
+    counts = []
+    for k in range(3000):
+        obs, origin = scan(sc, k, 0, uav, targets, rng)
+        assert not obs.labelled and obs.targets is None and len(obs.z) == len(origin)
+        false = obs.z[origin < 0]
+        assert np.all(np.hypot(false[:, 0] - 50.0, false[:, 1]) <= 300.0)
+        assert np.sum(origin == 0) == 1  # pd0 = 1 well inside the range
+        counts.append(np.sum(origin < 0))
+    assert np.mean(counts) == pytest.approx(3.0, abs=0.1)
+    assert np.var(counts) == pytest.approx(3.0, abs=0.3)  # Poisson: variance = mean
+
+
+def test_pd_one_with_no_range_and_no_clutter_is_todays_observation():
+    sc = scene()
+    assert not sc.sensing
+    obs, origin = scan(
+        sc, 0, 0, np.array([0.0, 0.0, 20.0, 0.0]), np.ones((3, 4)), np.random.default_rng(0)
+    )
+    assert obs.targets is None and obs.labelled and list(origin) == [0, 1, 2]
+    r = run(sc, policy="greedy")
+    assert "detections" not in r.steps[0] and "track_swaps" not in r.metrics
+
+
+def test_a_cluttered_run_logs_its_scans_and_counts_swaps():
+    sc = scene(**{"sensor.max_range": 600.0, "sensor.clutter_rate": 2.0, "steps": 6})
+    r = run(sc, policy="greedy")
+    for step in r.steps:
+        assert len(step["detections"]) == sc.n_uavs
+        assert len(step["track_assignment"]) == sc.n_uavs
+    assert r.metrics["false_alarms"] == sum(
+        o < 0 for s in r.steps for d in s["detections"] for o in d["origin"]
+    )
+    assert r.metrics["track_swaps"] >= 0
+
+
+def test_track_swaps_by_hand():
+    from nbo_casadi.metrics import track_assignment, track_swaps
+
+    truth = np.array([[0.0, 0, 0, 0], [100.0, 0, 0, 0]])
+    assert track_assignment(truth, truth[::-1]) == [1, 0]
+    # one agent: identity, swapped (2 tracks change), swapped again (2), kept
+    steps = [[[0, 1]], [[1, 0]], [[0, 1]], [[0, 1]]]
+    assert track_swaps(steps) == 4
+    assert track_swaps([[[0, 1], [1, 0]]]) == 2  # the second agent starts swapped
+
+
+# ----- association -----------------------------------------------------------------------------
+def brute_force_gnn(d2, gamma):
+    """Every one-to-one partial map of tracks to gated detections; the least total cost."""
+    n_t, n_d = d2.shape
+    best, best_pairs = np.inf, None
+    options = [[None] + [i for i in range(n_d) if d2[m, i] < gamma] for m in range(n_t)]
+    for choice in itertools.product(*options):
+        used = [i for i in choice if i is not None]
+        if len(used) != len(set(used)):
+            continue
+        cost = sum(gamma if i is None else d2[m, i] for m, i in enumerate(choice))
+        if cost < best:
+            best = cost
+            best_pairs = [(m, i) for m, i in enumerate(choice) if i is not None]
+    return best, best_pairs
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_gnn_equals_brute_force_on_small_cases(seed):
+    rng = np.random.default_rng(seed)
+    n_t, n_d = rng.integers(1, 4), rng.integers(0, 5)
+    gamma = gate_threshold(rng.uniform(0.5, 0.999))
+    d2 = rng.exponential(gamma / 2, (n_t, n_d))
+    pairs = gnn_associate(d2, gamma)
+    best, best_pairs = brute_force_gnn(d2, gamma)
+    cost = sum(d2[m, i] for m, i in pairs) + gamma * (n_t - len(pairs))
+    assert cost == pytest.approx(best, rel=1e-12)
+    assert pairs == best_pairs  # the optimum is unique with continuous costs
+
+
+def test_gate_threshold_is_the_chi2_quantile():
+    from scipy.stats import chi2
+
+    for pg in (0.5, 0.9, 0.99, 0.9999):
+        assert gate_threshold(pg) == pytest.approx(chi2.ppf(pg, 2), rel=1e-12)
+
+
+def test_mahalanobis_by_hand():
+    x = np.array([[0.0, 0.0, 1.0, 1.0]])
+    P = np.diag([3.0, 8.0, 1.0, 1.0])[None]
+    z, R = np.array([[2.0, 3.0]]), np.diag([1.0, 1.0])[None]
+    assert mahalanobis2(x, P, z, R)[0, 0] == pytest.approx(4 / 4 + 9 / 9)
+
+
+def unlabelled_scan(rng, step, sensor, truth, n_clutter=3):
+    A = rng.normal(size=(len(truth) + n_clutter, 2, 2))
+    R = np.einsum("kij,klj->kil", A, A) + 4 * np.eye(2)
+    z = np.vstack(
+        [truth[:, 0:2] + rng.normal(0, 3, (len(truth), 2)), rng.uniform(-60, 60, (n_clutter, 2))]
+    )
+    keep = rng.random(len(z)) < 0.8  # some targets missed
+    order = rng.permutation(int(keep.sum()))
+    return Observation(
+        step, sensor, z[keep][order], R[keep][order], rng.normal(size=2), None, False
+    )
+
+
+def test_unlabelled_fusion_equals_association_then_kalman_updates():
+    rng = np.random.default_rng(11)
+    F, Q = cv_model(1.0, 0.05)
+    truth = np.array([[0.0, 0.0, 1.0, 0.0], [30.0, 10.0, 0.0, -1.0], [-20.0, 25.0, 0.5, 0.5]])
+    P0 = np.repeat(np.diag([50.0, 50.0, 4.0, 4.0])[None], 3, 0)
+    x0 = truth + rng.normal(0, 3, truth.shape) * [1, 1, 0, 0]
+    tr = Tracker(x0, P0, F, Q, window=3, gate_probability=0.99)
+    obs = [unlabelled_scan(rng, 0, j, truth) for j in range(2)]
+    tr.advance(0, obs)
+    x, P, gamma = x0.copy(), P0.copy(), gate_threshold(0.99)
+    for o in obs:
+        for m, i in brute_force_gnn(mahalanobis2(x, P, o.z, o.R), gamma)[1]:
+            x[m], P[m] = kalman_update(x[m], P[m], o.z[i], o.R[i])
+    np.testing.assert_allclose(tr.means, x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(tr.covariances, P, rtol=1e-12, atol=1e-12)
+
+
+def test_out_of_sequence_unlabelled_fusion_equals_time_ordered():
+    rng = np.random.default_rng(12)
+    F, Q = cv_model(1.0, 0.05)
+    truth = np.array([[0.0, 0.0, 1.0, 0.0], [30.0, 10.0, 0.0, -1.0]])
+    P0 = np.repeat(np.diag([50.0, 50.0, 4.0, 4.0])[None], 2, 0)
+    scans = [
+        [
+            unlabelled_scan(rng, k, j, truth + k * np.c_[truth[:, 2:], 0 * truth[:, 2:]])
+            for j in range(2)
+        ]
+        for k in range(4)
+    ]
+    late = Tracker(truth, P0, F, Q, window=4)
+    ordered = Tracker(truth, P0, F, Q, window=4)
+    for k in range(4):
+        ordered.advance(k, scans[k])
+        late.advance(k, [scans[k][0]] + ([scans[k - 2][1]] if k >= 2 else []))
+    late.fuse([scans[2][1], scans[3][1]])
+    np.testing.assert_allclose(late.means, ordered.means, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(late.covariances, ordered.covariances, rtol=1e-12, atol=1e-9)
+
+
+# ----- Stone Soup ------------------------------------------------------------------------------
+def _stone_soup():
+    """Without Stone Soup the comparison skips; with NBO_REQUIRE_STONESOUP=1 it fails."""
+    try:
+        import stonesoup  # noqa: F401
+    except ImportError as exc:
+        why = f"Stone Soup cannot be imported ({exc})"
+        if os.environ.get("NBO_REQUIRE_STONESOUP") == "1":
+            pytest.fail(f"{why}, but NBO_REQUIRE_STONESOUP=1 says it is installed")
+        pytest.skip(f"{why}; pip install -e '.[test]' installs it")
+
+
+SS_ORDER = [0, 2, 1, 3]  # Stone Soup's (x, vx, y, vy) from ours (x, y, vx, vy)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
+    _stone_soup()
+    from stonesoup.dataassociator.neighbour import GNNWith2DAssignment
+    from stonesoup.gater.distance import DistanceGater
+    from stonesoup.hypothesiser.distance import DistanceHypothesiser
+    from stonesoup.measures import SquaredMahalanobis
+    from stonesoup.models.measurement.linear import LinearGaussian
+    from stonesoup.models.transition.linear import (
+        CombinedLinearGaussianTransitionModel,
+        ConstantVelocity,
+    )
+    from stonesoup.predictor.kalman import KalmanPredictor
+    from stonesoup.types.detection import Detection
+    from stonesoup.types.state import GaussianState
+    from stonesoup.types.track import Track
+    from stonesoup.updater.kalman import KalmanUpdater
+
+    rng = np.random.default_rng(100 + seed)
+    T, q, pg = 1.0, 0.05, 0.99
+    F, Q = cv_model(T, q)
+    truth = np.array([[0.0, 0.0, 1.0, 0.0], [25.0, 5.0, 0.0, -1.0], [-15.0, 20.0, 0.5, 0.5]])
+    P0 = np.repeat(np.diag([40.0, 40.0, 2.0, 2.0])[None], 3, 0)
+    x0 = truth + rng.normal(0, 2, truth.shape) * [1, 1, 0, 0]
+    tracker = Tracker(x0, P0, F, Q, window=3, gate_probability=pg)
+    tracker.advance(0, [])
+    scans = [
+        unlabelled_scan(rng, 1, j, truth + [[T * v[2], T * v[3], 0, 0] for v in truth])
+        for j in range(2)
+    ]
+    tracker.advance(1, scans)
+
+    gamma = gate_threshold(pg)
+    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
+    predictor = KalmanPredictor(transition)
+    updater = KalmanUpdater(measurement_model=None)
+    hypothesiser = DistanceHypothesiser(
+        predictor, updater, measure=SquaredMahalanobis(), missed_distance=gamma
+    )
+    gnn = GNNWith2DAssignment(DistanceGater(hypothesiser, SquaredMahalanobis(), gamma))
+    t0 = datetime.datetime(2026, 1, 1)
+    t1 = t0 + datetime.timedelta(seconds=T)
+    tracks = [
+        Track([GaussianState(x0[m][SS_ORDER][:, None], P0[m][np.ix_(SS_ORDER, SS_ORDER)], t0)])
+        for m in range(3)
+    ]
+    for o in scans:  # one scan after the other at the same time, in sensor order
+        dets = [
+            Detection(
+                o.z[i][:, None],
+                timestamp=t1,
+                measurement_model=LinearGaussian(4, [0, 2], o.R[i]),
+                metadata={"row": i},
+            )
+            for i in range(len(o.z))
+        ]
+        hyps = gnn.associate(set(tracks), set(dets), t1)
+        ss_pairs = sorted(
+            (tracks.index(t), h.measurement.metadata["row"]) for t, h in hyps.items() if h
+        )
+        ours = tracker.associations[1][o.sensor]
+        assert ss_pairs == sorted(ours)
+        for t, h in hyps.items():
+            t.append(updater.update(h) if h else h.prediction)
+    for m, t in enumerate(tracks):
+        back = np.argsort(SS_ORDER)
+        np.testing.assert_allclose(
+            np.ravel(t.state_vector)[back], tracker.means[m], rtol=0, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.asarray(t.covar)[np.ix_(back, back)], tracker.covariances[m], rtol=0, atol=1e-9
+        )
