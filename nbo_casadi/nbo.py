@@ -22,6 +22,11 @@ Nominal belief, per target m and plan step k = 0..H-1::
     P-       = F P F^T + Q
     P+       = update(P-, R(xi_{k+1}, s^j_{k+1}))  for each booked sensor j
     P+       = update(P+, R(xi_{l_k}, s^{g_k}_{l_k}))  if a message (g_k, l_k) is booked
+    update(P, R) = P - w K H P,  K = P H^T (H P H^T + R)^-1
+
+with the weight w of the booking: 1 for the agent's own sensor, (1 - p) for a message (the
+delay-aware plan), times Pd at the planned geometry (target and sensing UAV) when the sensor
+misses and the planner is sensing-aware (docs/model.md, 9a): the expected update.
     c_k      = sum_m Tr P+_{m,k+1} + beta alpha D_k,   J = sum_k c_k + sum_m ECTG_m
 
 with D_k the smooth length of the fixed relay path at the planned positions of step k, and
@@ -62,7 +67,7 @@ from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
 from .scenario import LIFTED_FROM_SENSOR_PAIRS, Scenario
-from .sensor import measurement_covariance
+from .sensor import detection_probability, measurement_covariance
 from .separation import (
     SEPARATION_OUTPUTS,
     SEPARATION_PENALTY,
@@ -554,6 +559,15 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             target_xy, uav_xy, sc.altitude, sc.range_std_frac, sc.bearing_std
         )
 
+    def booked_pd(target_xy, uav_xy):
+        """The detection probability an update is booked with (1: the sensing-unaware plan,
+        or a sensor that always detects: the same graph as without the sensing keys)."""
+        if not booked_sensing(sc):
+            return 1.0
+        return detection_probability(
+            target_xy, uav_xy, sc.detection_probability, sc.max_range, sc.range_falloff
+        )
+
     # decision variables, grouped per UAV
     U = [ca.SX.sym(f"u{j}", CONTROL_SIZE, H) for j in range(N)]
     X = [ca.SX.sym(f"s{j}", STATE_SIZE, H) for j in range(N)]
@@ -626,6 +640,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 if "keep" in P:
                     booked = P["keep"] * booked
                 sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
+                booked = booked * booked_pd(sel_tgt, sel_pos[sent])
                 return lift(covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked), name)
 
             # every covariance is rebuilt from its upper triangle: the lower entries would
@@ -634,7 +649,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             for k in range(H):
                 Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
                 for j in [0] if st.own_sensor_only else range(N):
-                    Pm = covariance_update(Pm, R(target_xy(k + 1), pos(j, k + 1)), P["sense"][j])
+                    at = (target_xy(k + 1), pos(j, k + 1))
+                    Pm = covariance_update(Pm, R(*at), P["sense"][j] * booked_pd(*at))
                     Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
                 sent = k - delay  # the plan step whose message arrives at node k + 1
                 if sent >= 0:
@@ -866,6 +882,12 @@ def build_problem(scenario: Scenario, structure: ProblemStructure) -> NBOProblem
     return _cached_build(model.model_key(), model, structure)
 
 
+def booked_sensing(scenario: Scenario) -> bool:
+    """Whether the plan books updates at the expected detection probability: a sensor that
+    misses (:attr:`Scenario.sensing`) and a sensing-aware planner."""
+    return scenario.sensing and scenario.sensing_aware
+
+
 def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
     """The scenario with only what the build depends on: run-specific fields stripped, so
     that every scenario with the same model (any seed, beta, states, wind and gusts) shares
@@ -878,6 +900,10 @@ def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
     # plan is made in the air mass), at its declared defaults
     air = ("wind", "gust_std", "gust_time", "gust_model", "wind_aware")
     air = {f.name: f.default for f in fields(Scenario) if f.name in air}
+    # the sensing keys where the plan does not book them (docs/model.md, 9a), at their defaults
+    if not booked_sensing(scenario):
+        sensing = ("max_range", "range_falloff", "detection_probability", "sensing_aware")
+        air.update({f.name: f.default for f in fields(Scenario) if f.name in sensing})
     return replace(
         scenario,
         name="",

@@ -9,10 +9,12 @@ CasADi import.
     s_{k+1}  = kin(s_k, a_k)  with V' = clip(V + f T, Vmin, Vmax)
     xi_{k+1} = F xi_k,  P- = F P F^T + Q
     P+ = Kalman update of P- with R(xi_{k+1}, s^j_{k+1}) for each booked sensor j
+         (with a sensor that misses and a sensing-aware planner, Pd of it at the planned
+         target and UAV: P- - Pd K H P-)
     P+ = Kalman update of P+ with R(xi_{l_k}, s^{g_k}_{l_k})  if a message (g_k, l_k) is booked
          (sent at plan step k, booked at node k + 1 + d with weight 1 - p: P+ - (1 - p) K H P+,
          or after the horizon in the end covariance of the ECTG; the delay-unaware planner
-         books it at k + 1 in full)
+         books it at k + 1 in full; times Pd at the sender's geometry as above)
     J  = sum_k [ sum_m Tr P+_{m,k+1} + beta alpha D_k ] + sum_m ECTG_m
     ECTG_m = w sum_{j=1}^{n_m} Tr(predicted P+_{m,H} after j steps)   (planner.ectg: own, team)
 
@@ -62,6 +64,25 @@ def sensor_cov(target_xy, uav_xy, h, range_frac, bearing_std) -> np.ndarray:
     ground = math.hypot(dx, dy) / r
     var_g = (range_frac * r * ground) ** 2 + (bearing_std * h) ** 2
     return G @ np.diag([var_g, (bearing_std * r) ** 2]) @ G.T
+
+
+def detection_prob(sc, target_xy, uav_xy) -> float:
+    """The booked Pd: 1 unless the sensor misses (range, pd0 < 1, clutter) and the planner
+    is sensing-aware; else pd0 (no range limit), 0 beyond R_max, pd0 within R_max - w, and
+    pd0 (10 t^3 - 15 t^4 + 6 t^5), t = (R_max - rho) / w, between; rho the ground range
+    regularised by 1 mm."""
+    misses = sc.max_range > 0 or sc.detection_probability < 1 or sc.clutter_rate > 0
+    if not (misses and sc.sensing_aware):
+        return 1.0
+    if sc.max_range == 0:
+        return sc.detection_probability
+    rho = math.sqrt((target_xy[0] - uav_xy[0]) ** 2 + (target_xy[1] - uav_xy[1]) ** 2 + 1e-6)
+    t = (sc.max_range - rho) / sc.range_falloff
+    if t <= 0:
+        return 0.0
+    if t >= 1:
+        return sc.detection_probability
+    return sc.detection_probability * (10 * t**3 - 15 * t**4 + 6 * t**5)
 
 
 _H = np.hstack([np.eye(2), np.zeros((2, 2))])
@@ -156,14 +177,16 @@ def nbo_cost(
             if sequence[sent] is None or lengths[sent] is None:
                 return P
             g, lag = sequence[sent]
-            updated = kalman_cov(P, R(tgt_xy(sent - lag), uav_xy(g, sent - lag)))
-            return P - keep * (P - updated)  # expected over arrival
+            where = (tgt_xy(sent - lag), uav_xy(g, sent - lag))
+            updated = kalman_cov(P, R(*where))
+            return P - keep * detection_prob(sc, *where) * (P - updated)  # expected
 
         for k in range(horizon):
             P = F @ P @ F.T + Q
             for j in range(len(uav_states)):
                 if sense[j]:
-                    P = kalman_cov(P, R(tgt_xy(k + 1), uav_xy(j, k + 1)))
+                    where = (tgt_xy(k + 1), uav_xy(j, k + 1))
+                    P = P - detection_prob(sc, *where) * (P - kalman_cov(P, R(*where)))
             if k - delay >= 0:  # the message of plan step k - delay arrives at node k + 1
                 P = booked(P, k - delay)
             trace_terms[m, k] = np.trace(P)

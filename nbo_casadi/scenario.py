@@ -188,8 +188,8 @@ class Scenario:
     )  # fmt: skip
     sensing_aware: bool = key(
         "planner.sensing_aware", bool, True,
-        "book each update at its expected detection probability and, with clutter, its "
-        "PDA information reduction (false: as if every target were always detected)",
+        "book each update at its expected detection probability Pd at the planned geometry "
+        "(false: as if every target were always detected)",
         model=True,
     )  # fmt: skip
     robust_separation: bool = key(
@@ -279,7 +279,7 @@ class Scenario:
         "sensor.clutter_rate", float, 0.0,
         "lambda: mean false alarms per scan (Poisson), uniform over the footprint (the disk "
         "of sensor.max_range, which it needs); > 0 makes detections unlabelled",
-        bounds=(0.0, 1000.0), model=True,
+        bounds=(0.0, 1000.0),
     )  # fmt: skip
     gate_probability: float = key(
         "tracker.gate_probability", float, 0.99,

@@ -82,6 +82,12 @@ CASES = [  # (N, M, H, L, which scenario, network faults)
     (2, 2, 4, 1, "two", DELAYED),  # booked a step later, 0.8 of it
     (3, 2, 5, 1, "three", {"network.delay_steps": 2, "network.loss_probability": 0.5}),
     (2, 2, 4, 1, "two", {**DELAYED, "planner.delay_aware": False}),  # booked as if perfect
+    # the expected update at Pd: the range fall-off crosses the planned geometry
+    (2, 2, 4, 1, "two", {"sensor.max_range": 450.0, "sensor.range_falloff": 300.0}),
+    (3, 2, 4, 1, "three", {"sensor.max_range": 500.0, "sensor.detection_probability": 0.7}),
+    (2, 2, 4, 1, "two", {**DELAYED, "sensor.detection_probability": 0.6}),
+    # unaware: booked as if always detected
+    (2, 2, 4, 1, "two", {"sensor.max_range": 300.0, "planner.sensing_aware": False}),
 ]
 
 

@@ -378,3 +378,76 @@ def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
         np.testing.assert_allclose(
             np.asarray(t.covar)[np.ix_(back, back)], tracker.covariances[m], rtol=0, atol=1e-9
         )
+
+
+# ----- the plan's booking ----------------------------------------------------------------------
+def _one_step_trace(sc, target, covariance):
+    """The NLP's trace term of one target after one plan step of UAV 0 flying straight from
+    the origin at 20 m/s (UAV 1 far away and not booked)."""
+    from nbo_casadi.kinematics import uav_step
+    from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
+
+    structure = ProblemStructure(2, 1, 1, 0)
+    problem = build_problem(sc, structure)
+    s0 = np.array([[0.0, 0.0, 20.0, 0.0], [5000.0, 5000.0, 20.0, 0.0]])
+    controls = np.zeros((2, 1, 2))
+    states = np.array([[uav_step(s, [0.0, 0.0], sc.T, sc.g)] for s in s0])
+    inputs = PlanInputs(
+        s0,
+        np.array([target]),
+        np.array([covariance]),
+        np.zeros((0, 2, 2)),
+        np.zeros((0, 1, 2)),
+        np.array([1.0, 0.0]),
+        0.0,
+    )
+    x = problem.pack_x(controls, states)
+    p = problem.pack_params(inputs, CommParams.none(structure))
+    return float(problem.terms(x, p).trace[0, 0])
+
+
+@pytest.mark.parametrize("aware", [True, False])
+def test_the_expected_update_is_booked_as_computed_by_hand(aware):
+    sc = scene(
+        **{
+            "sensor.max_range": 500.0,
+            "sensor.range_falloff": 200.0,
+            "sensor.detection_probability": 0.9,
+            "planner.ectg": "none",
+            "planner.sensing_aware": aware,
+        }
+    )
+    target = np.array([380.0, 0.0, 0.0, 0.0])  # the UAV reaches (20, 0): rho = 360 m
+    P0 = np.diag([150.0, 90.0, 4.0, 2.0])
+    T, q = sc.T, sc.q_tilde
+    F = np.array([[1, 0, T, 0], [0, 1, 0, T], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    Q = q * np.array(
+        [
+            [T**3 / 3, 0, T**2 / 2, 0],
+            [0, T**3 / 3, 0, T**2 / 2],
+            [T**2 / 2, 0, T, 0],
+            [0, T**2 / 2, 0, T],
+        ]
+    )
+    Pm = F @ P0 @ F.T + Q
+    dx, h = 360.0, sc.altitude
+    r2 = dx * dx + h * h
+    kr, b = sc.range_std_frac, sc.bearing_std
+    R = np.diag([b * b * r2 + (kr * kr - b * b) * dx * dx, b * b * r2])
+    t = (500.0 - np.sqrt(dx * dx + 1e-6)) / 200.0
+    pd = 0.9 * (10 * t**3 - 15 * t**4 + 6 * t**5) if aware else 1.0
+    S = Pm[0:2, 0:2] + R
+    K = Pm[:, 0:2] @ np.linalg.inv(S)
+    expected = np.trace(Pm - pd * K @ S @ K.T)
+    assert 0.3 < pd < 0.9 or not aware
+    assert _one_step_trace(sc, target, P0) == pytest.approx(expected, rel=1e-10)
+
+
+def test_a_target_planned_beyond_range_books_no_update():
+    sc = scene(**{"sensor.max_range": 300.0, "planner.ectg": "none"})
+    P0 = np.diag([150.0, 90.0, 4.0, 2.0])
+    F = np.array([[1, 0, 1.0, 0], [0, 1, 0, 1.0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    predicted = np.trace(F @ P0 @ F.T) + 2 * sc.q_tilde / 3 + 2 * sc.q_tilde  # Tr(F P F^T + Q)
+    assert _one_step_trace(sc, np.array([900.0, 0.0, 0.0, 0.0]), P0) == pytest.approx(
+        predicted, rel=1e-12
+    )
