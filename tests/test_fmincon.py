@@ -223,6 +223,16 @@ OBJECTIVES = [
         {"planner.ectg": "team", "network.delay_steps": 1, "network.loss_probability": 0.3},
         id="ectg-team-late",
     ),
+    # a sensor that misses: the expected update at Pd, the range fall-off within reach
+    pytest.param(
+        {
+            "planner.ectg": "team",
+            "sensor.max_range": 450.0,
+            "sensor.range_falloff": 250.0,
+            "sensor.detection_probability": 0.8,
+        },
+        id="ectg-team-pd",
+    ),
 ]
 
 # three_uav with the outer UAVs 2000 m apart (comm range 1500 m, at most ~340 m closer within

@@ -49,6 +49,7 @@ from nbo_casadi.nbo import (  # noqa: E402
     CommSequence,
     PlanInputs,
     ProblemStructure,
+    booked_sensing,
     build_problem,
     comm_sequences,
     encode_comm,
@@ -351,6 +352,11 @@ def octave_fmincon(scenario, agent, controls0, sequence, ref: dict, algorithm: s
         # a message of plan step k is booked at node k + 1 + delay, keep = 1 - p of it
         "delay": sc.booking_delay,
         "keep": sc.booked_share,
+        # the expected update at Pd (docs/model.md, 9a): booked only when the sensor misses
+        "pd_booked": float(booked_sensing(sc)),
+        "pd0": sc.detection_probability,
+        "max_range": sc.max_range,
+        "range_falloff": sc.range_falloff,
         "agent": agent + 1,  # Octave is 1-based
         "beta": float(ref["beta"]),
         "controls0": np.asarray(controls0, float).tolist(),  # (N, H, 2)

@@ -7,7 +7,8 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
   %
   %   s_{k+1}  = kin(s_k, a_k),  V' = min(max(V + f T, Vmin), Vmax)  (clip in the simulation)
   %   xi_{k+1} = F xi_k,  P- = F P F' + Q
-  %   P+ = update(P-, R(xi_{k+1}, s^j_{k+1})) for each booked sensor j
+  %   P+ = update(P-, R(xi_{k+1}, s^j_{k+1})) for each booked sensor j, Pd of it with a
+  %        sensor that misses and a sensing-aware plan (P- - Pd (P- - update(P-)), pd_of)
   %   P+ = update(P+, R(xi_{l_k}, s^{g_k}_{l_k})) if a message (g_k, l_k) has a path: booked
   %        at node k + 1 + d.delay, d.keep = 1 - p of it (P+ - keep (P+ - update(P+))); after
   %        the horizon in the end covariance the ECTG starts from
@@ -77,7 +78,8 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
       P = F * P * F' + Q;
       for j = 1:N
         if d.sense(j)
-          P = kupdate (P, sensor_cov (xi(k + 1, 1:2), uav_xy (traj, d, j, k), d), Hm);
+          txy = xi(k + 1, 1:2);  uxy = uav_xy (traj, d, j, k);
+          P = P - pd_of (txy, uxy, d) * (P - kupdate (P, sensor_cov (txy, uxy, d), Hm));
         end
       end
       sent = k - d.delay;               % the plan step whose message arrives now
@@ -116,8 +118,9 @@ function P = booked (P, sent, m, xi, traj, lengths, d, Hm)
     else
       txy = xi(n + 1, 1:2);
     end
-    Pu = kupdate (P, sensor_cov (txy, uav_xy (traj, d, g, n), d), Hm);
-    P = P - d.keep * (P - Pu);          % expected over arrival
+    uxy = uav_xy (traj, d, g, n);
+    Pu = kupdate (P, sensor_cov (txy, uxy, d), Hm);
+    P = P - d.keep * pd_of (txy, uxy, d) * (P - Pu);   % expected over arrival and detection
   end
 end
 
@@ -159,6 +162,21 @@ function R = sensor_cov (txy, uxy, d)
   G = [cos(b), -sin(b); sin(b), cos(b)];
   var_g = (d.range_std_frac * sqrt (dx^2 + dy^2))^2 + (d.bearing_std * d.altitude)^2;
   R = G * diag ([var_g, (d.bearing_std * r)^2]) * G';   % ground share of range and angle
+end
+
+function p = pd_of (txy, uxy, d)
+  % the booked detection probability: 1 (d.pd_booked = 0), pd0 with no range limit, else
+  % pd0 (10 t^3 - 15 t^4 + 6 t^5), t = (R_max - rho) / w clipped to [0, 1], rho the ground
+  % range regularised by 1 mm
+  if ! d.pd_booked
+    p = 1;
+  elseif d.max_range == 0
+    p = d.pd0;
+  else
+    rho = sqrt ((txy(1) - uxy(1))^2 + (txy(2) - uxy(2))^2 + 1e-6);
+    t = min (max ((d.max_range - rho) / d.range_falloff, 0), 1);
+    p = d.pd0 * (10 * t^3 - 15 * t^4 + 6 * t^5);
+  end
 end
 
 function P = kupdate (P, R, Hm)
