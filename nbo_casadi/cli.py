@@ -225,7 +225,13 @@ def _solve_into(args, scenario, out: Path, figure_worker) -> int:
         write_results(result, results_path)
         written = [results_path, *draw_figures(result, out, figure_worker)]
         if args.animate:
-            written += _animate(result.steps, out / "trajectory.gif", result.title, args.quiet)
+            written += _animate(
+                result.steps,
+                out / "trajectory.gif",
+                result.title,
+                args.quiet,
+                result.scenario.max_range,
+            )
     if not args.quiet:
         print(summary_table(result.metrics, scenario))
         print("wrote " + ", ".join(str(p) for p in written))
@@ -304,7 +310,7 @@ def draw_figures(result, out: Path, worker=None) -> list[Path]:
     return list(paths.values())
 
 
-def _animate(steps, path: Path, title: str, quiet: bool) -> list[Path]:
+def _animate(steps, path: Path, title: str, quiet: bool, max_range: float = 0.0) -> list[Path]:
     """trajectory.gif (and .mp4 with ffmpeg), written atomically, with a progress bar."""
     from .plots import animate
     from .results import atomic_path
@@ -316,7 +322,8 @@ def _animate(steps, path: Path, title: str, quiet: bool) -> list[Path]:
         bar = tqdm(total=len(steps), desc="animation", unit="frame")
     try:
         with atomic_path(path, suffix=".gif") as tmp:
-            made = animate(steps, tmp, title, None if bar is None else lambda i, n: bar.update(1))
+            tick = None if bar is None else lambda i, n: bar.update(1)
+            made = animate(steps, tmp, title, tick, max_range)
             extra = [p for p in made if p.suffix == ".mp4"]
     finally:
         if bar is not None:

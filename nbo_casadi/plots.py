@@ -106,12 +106,45 @@ def _draw_messages(ax, step_log: Sequence[dict], colors, steps=None) -> None:
             )
 
 
+def _range_circle(ax, centre, radius: float, color, **kw) -> None:
+    t = np.linspace(0.0, 2 * np.pi, 90)
+    ax.plot(centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), color=color, **kw)
+
+
+def _draw_scans(ax, step_log: Sequence[dict], colors, steps=None, label: bool = True) -> None:
+    """With sensing on (steps carry ``detections``): each false alarm as a small x in its
+    sensor's colour, each missed target as a red + at its true position."""
+    missed_label = false_label = label
+    for s in step_log if steps is None else [step_log[k] for k in steps]:
+        if "detections" not in s:
+            continue
+        targets = np.asarray(s["targets"])
+        for j, scan in enumerate(s["detections"]):
+            z, origin = np.reshape(scan["z"], (-1, 2)), np.asarray(scan["origin"], int)
+            false = z[origin < 0]
+            if len(false):
+                ax.plot(false[:, 0], false[:, 1], "x", color=colors[j % len(colors)], ms=3,
+                        alpha=0.5, label="false alarm" if false_label else None)  # fmt: skip
+                false_label = False
+            missed = np.setdiff1d(np.arange(len(targets)), origin[origin >= 0])
+            if len(missed):
+                ax.plot(targets[missed, 0], targets[missed, 1], "+", color="red", ms=6,
+                        label="missed" if missed_label else None)  # fmt: skip
+                missed_label = False
+
+
 def plot_report(
-    step_log: Sequence[dict], path: str | Path, title: str = "", min_separation: float = 0.0
+    step_log: Sequence[dict],
+    path: str | Path,
+    title: str = "",
+    min_separation: float = 0.0,
+    max_range: float = 0.0,
 ) -> Path:
     """``report.png``: the trajectories with every message drawn from sender to receiver at
     its step, and under them, per agent against time, the location error, the position-
-    covariance trace and the comm cost; steps closer than the separation in red."""
+    covariance trace and the comm cost; steps closer than the separation in red. With
+    sensing on, the missed targets and false alarms of every scan, and each sensor's range
+    ``max_range`` (> 0) as a dashed circle about its last position."""
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig = plt.figure(figsize=(9.0, 11.0))
     grid = fig.add_gridspec(
@@ -126,6 +159,10 @@ def plot_report(
     )
     ax = fig.add_subplot(grid[0])
     _draw_messages(ax, step_log, colors)
+    _draw_scans(ax, step_log, colors)
+    if max_range > 0:
+        for j, uav in enumerate(step_log[-1]["uavs"]):
+            _range_circle(ax, uav, max_range, colors[j % len(colors)], ls="--", lw=0.8)
     plot_trajectories(step_log, path, title=title, ax=ax)
     violated = [s["step"] for s in step_log if s.get("separation_violated")]
     for s in step_log:
@@ -177,11 +214,19 @@ def _ellipse(mean, cov, n_sigma: float = 2.0, points: int = 40) -> np.ndarray:
     return (vecs @ (n_sigma * np.sqrt(np.maximum(vals, 0.0))[:, None] * circle)).T + mean
 
 
-def animate(step_log: Sequence[dict], path: str | Path, title: str = "", progress=None) -> list:
+def animate(
+    step_log: Sequence[dict],
+    path: str | Path,
+    title: str = "",
+    progress=None,
+    max_range: float = 0.0,
+) -> list:
     """``trajectory.gif`` (matplotlib's Pillow writer), one frame per step: targets, UAVs
     with their heading, each agent's 2-sigma ellipse of every target, the messages sent at
-    the step, each UAV's planned horizon as a faint line. Also an mp4 beside it when ffmpeg
-    is there. ``progress(done, total)`` is called per frame. Returns the files written."""
+    the step, each UAV's planned horizon as a faint line; with sensing on, each sensor's
+    range ``max_range`` (> 0) about it, the step's false alarms and missed targets. Also an
+    mp4 beside it when ffmpeg is there. ``progress(done, total)`` is called per frame.
+    Returns the files written."""
     from matplotlib import animation
 
     step_log = list(step_log)  # random access per frame
@@ -213,6 +258,11 @@ def animate(step_log: Sequence[dict], path: str | Path, title: str = "", progres
                 path_xy = np.vstack([[x, y], np.asarray(plan)])
                 ax.plot(path_xy[:, 0], path_xy[:, 1], ":", color=c, lw=1.0, alpha=0.5)
         _draw_messages(ax, step_log, colors, steps=[k])
+        _draw_scans(ax, step_log, colors, steps=[k], label=False)
+        if max_range > 0:
+            for j in range(uavs.shape[1]):
+                c = colors[j % len(colors)]
+                _range_circle(ax, uavs[k, j], max_range, c, ls="--", lw=0.7, alpha=0.6)
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_aspect("equal")

@@ -353,7 +353,8 @@ class RunResult:
         """
         from .plots import plot_report
 
-        return plot_report(self.steps, path, self.title, self.scenario.min_separation)
+        sc = self.scenario
+        return plot_report(self.steps, path, self.title, sc.min_separation, sc.max_range)
 
     def animate(self, path: str | Path) -> list[Path]:
         """``trajectory.gif`` (and an mp4 beside it with ffmpeg), one frame per step.
@@ -370,7 +371,7 @@ class RunResult:
         """
         from .plots import animate
 
-        return animate(self.steps, path, self.title)
+        return animate(self.steps, path, self.title, max_range=self.scenario.max_range)
 
 
 @dataclass

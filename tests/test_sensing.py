@@ -451,3 +451,30 @@ def test_a_target_planned_beyond_range_books_no_update():
     assert _one_step_trace(sc, np.array([900.0, 0.0, 0.0, 0.0]), P0) == pytest.approx(
         predicted, rel=1e-12
     )
+
+
+# ----- figures ---------------------------------------------------------------------------------
+def test_the_figures_draw_every_false_alarm_and_missed_target(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from nbo_casadi.plots import _draw_scans
+
+    sc = scene(
+        **{
+            "sensor.max_range": 350.0,
+            "sensor.detection_probability": 0.7,
+            "sensor.clutter_rate": 2.0,
+            "steps": 5,
+        }
+    )
+    r = run(sc, policy="greedy")
+    fig, ax = plt.subplots()
+    _draw_scans(ax, r.steps, ["C0", "C1"])
+    drawn = {"x": 0, "+": 0}
+    for line in ax.get_lines():
+        drawn[line.get_marker()] += len(line.get_xdata())
+    plt.close(fig)
+    assert drawn["x"] == r.metrics["false_alarms"] > 0
+    assert drawn["+"] == r.metrics["missed_detections"] > 0
+    assert r.plot_report(tmp_path / "report.png").stat().st_size > 10_000
+    assert r.animate(tmp_path / "a.gif")[0].stat().st_size > 10_000
