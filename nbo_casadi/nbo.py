@@ -26,7 +26,8 @@ Nominal belief, per target m and plan step k = 0..H-1::
 
 with the weight w of the booking: 1 for the agent's own sensor, (1 - p) for a message (the
 delay-aware plan), times Pd at the planned geometry (target and sensing UAV) when the sensor
-misses and the planner is sensing-aware (docs/model.md, 9a): the expected update.
+misses and the planner is sensing-aware, or with clutter the PDA information reduction q2
+(docs/model.md, 9a): the expected update.
     c_k      = sum_m Tr P+_{m,k+1} + beta alpha D_k,   J = sum_k c_k + sum_m ECTG_m
 
 with D_k the smooth length of the fixed relay path at the planned positions of step k, and
@@ -66,8 +67,13 @@ from .compile import LazySolver, SolverVariant, compile_enabled
 from .cost_to_go import travel_ectg
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
-from .scenario import LIFTED_FROM_SENSOR_PAIRS, Scenario
-from .sensor import detection_probability, measurement_covariance
+from .scenario import KEYS, LIFTED_FROM_SENSOR_PAIRS, Scenario
+from .sensor import (
+    clutter_in_gate,
+    detection_probability,
+    information_reduction,
+    measurement_covariance,
+)
 from .separation import (
     SEPARATION_OUTPUTS,
     SEPARATION_PENALTY,
@@ -76,7 +82,7 @@ from .separation import (
     separation_block,
 )
 from .targets import cv_model
-from .tracker import covariance_update
+from .tracker import covariance_update, gate_threshold
 
 LINK_EPS = 1.0  # m: below this distance the NLP's link length is a smooth quadratic
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -559,14 +565,21 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             target_xy, uav_xy, sc.altitude, sc.range_std_frac, sc.bearing_std
         )
 
-    def booked_pd(target_xy, uav_xy):
-        """The detection probability an update is booked with (1: the sensing-unaware plan,
-        or a sensor that always detects: the same graph as without the sensing keys)."""
+    gamma = gate_threshold(sc.gate_probability)
+
+    def booked_share_of(Pm, Rm, target_xy, uav_xy):
+        """The share of an update the plan books: Pd at the planned geometry, or with clutter
+        the PDA information reduction q2 (1: the sensing-unaware plan, or a sensor that
+        always detects: the same graph as without the sensing keys)."""
         if not booked_sensing(sc):
             return 1.0
-        return detection_probability(
+        pd = detection_probability(
             target_xy, uav_xy, sc.detection_probability, sc.max_range, sc.range_falloff
         )
+        if sc.clutter_rate == 0:
+            return pd
+        n = clutter_in_gate(Pm[0:2, 0:2] + Rm, sc.clutter_rate, sc.max_range, gamma)
+        return information_reduction(pd, sc.gate_probability, n)
 
     # decision variables, grouped per UAV
     U = [ca.SX.sym(f"u{j}", CONTROL_SIZE, H) for j in range(N)]
@@ -640,8 +653,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 if "keep" in P:
                     booked = P["keep"] * booked
                 sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
-                booked = booked * booked_pd(sel_tgt, sel_pos[sent])
-                return lift(covariance_update(Pm, R(sel_tgt, sel_pos[sent]), booked), name)
+                Rm = R(sel_tgt, sel_pos[sent])
+                booked = booked * booked_share_of(Pm, Rm, sel_tgt, sel_pos[sent])
+                return lift(covariance_update(Pm, Rm, booked), name)
 
             # every covariance is rebuilt from its upper triangle: the lower entries would
             # repeat the upper ones' arithmetic in the graph and in its derivatives
@@ -650,7 +664,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
                 for j in [0] if st.own_sensor_only else range(N):
                     at = (target_xy(k + 1), pos(j, k + 1))
-                    Pm = covariance_update(Pm, R(*at), P["sense"][j] * booked_pd(*at))
+                    Rm = R(*at)
+                    Pm = covariance_update(Pm, Rm, P["sense"][j] * booked_share_of(Pm, Rm, *at))
                     Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
                 sent = k - delay  # the plan step whose message arrives at node k + 1
                 if sent >= 0:
@@ -903,7 +918,10 @@ def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
     # the sensing keys where the plan does not book them (docs/model.md, 9a), at their defaults
     if not booked_sensing(scenario):
         sensing = ("max_range", "range_falloff", "detection_probability", "sensing_aware")
+        sensing = (*sensing, "clutter_rate", "gate_probability")
         air.update({f.name: f.default for f in fields(Scenario) if f.name in sensing})
+    elif scenario.clutter_rate == 0:  # the gate is booked only with clutter
+        air["gate_probability"] = KEYS["tracker.gate_probability"].default
     return replace(
         scenario,
         name="",

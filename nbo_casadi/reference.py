@@ -10,7 +10,7 @@ CasADi import.
     xi_{k+1} = F xi_k,  P- = F P F^T + Q
     P+ = Kalman update of P- with R(xi_{k+1}, s^j_{k+1}) for each booked sensor j
          (with a sensor that misses and a sensing-aware planner, Pd of it at the planned
-         target and UAV: P- - Pd K H P-)
+         target and UAV: P- - Pd K H P-; with clutter q2 of it, the PDA information reduction)
     P+ = Kalman update of P+ with R(xi_{l_k}, s^{g_k}_{l_k})  if a message (g_k, l_k) is booked
          (sent at plan step k, booked at node k + 1 + d with weight 1 - p: P+ - (1 - p) K H P+,
          or after the horizon in the end covariance of the ECTG; the delay-unaware planner
@@ -83,6 +83,25 @@ def detection_prob(sc, target_xy, uav_xy) -> float:
     if t >= 1:
         return sc.detection_probability
     return sc.detection_probability * (10 * t**3 - 15 * t**4 + 6 * t**5)
+
+
+#: (a, b) of q2, fitted by tools/fit_pda_q2.py (the same numbers as nbo_casadi.sensor's)
+PDA_Q2_FIT = (0.5573, 1.3816)
+
+
+def booked_share(sc, P, R, target_xy, uav_xy) -> float:
+    """The share of an update the plan books: Pd (:func:`detection_prob`), or with clutter
+    and a sensing-aware planner the PDA information reduction q2 = Pd P_G / (1 + a n Pd^-b)
+    (Pd^-b at Pd >= 1e-3), n = lambda gamma sqrt(det S) / R_max^2 the expected false alarms
+    in the gate, S = H P H^T + R, gamma = -2 ln(1 - P_G)."""
+    pd = detection_prob(sc, target_xy, uav_xy)
+    if sc.clutter_rate == 0 or not sc.sensing_aware:
+        return pd
+    a, b = PDA_Q2_FIT
+    S = P[0:2, 0:2] + R
+    gamma = -2.0 * math.log(1.0 - sc.gate_probability)
+    n = sc.clutter_rate * gamma * math.sqrt(np.linalg.det(S)) / sc.max_range**2
+    return pd * sc.gate_probability / (1.0 + a * n * max(pd, 1e-3) ** (-b))
 
 
 _H = np.hstack([np.eye(2), np.zeros((2, 2))])
@@ -178,15 +197,17 @@ def nbo_cost(
                 return P
             g, lag = sequence[sent]
             where = (tgt_xy(sent - lag), uav_xy(g, sent - lag))
-            updated = kalman_cov(P, R(*where))
-            return P - keep * detection_prob(sc, *where) * (P - updated)  # expected
+            Rm = R(*where)
+            share = keep * booked_share(sc, P, Rm, *where)  # expected over arrival, detection
+            return P - share * (P - kalman_cov(P, Rm))
 
         for k in range(horizon):
             P = F @ P @ F.T + Q
             for j in range(len(uav_states)):
                 if sense[j]:
                     where = (tgt_xy(k + 1), uav_xy(j, k + 1))
-                    P = P - detection_prob(sc, *where) * (P - kalman_cov(P, R(*where)))
+                    Rm = R(*where)
+                    P = P - booked_share(sc, P, Rm, *where) * (P - kalman_cov(P, Rm))
             if k - delay >= 0:  # the message of plan step k - delay arrives at node k + 1
                 P = booked(P, k - delay)
             trace_terms[m, k] = np.trace(P)

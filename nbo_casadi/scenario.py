@@ -188,8 +188,9 @@ class Scenario:
     )  # fmt: skip
     sensing_aware: bool = key(
         "planner.sensing_aware", bool, True,
-        "book each update at its expected detection probability Pd at the planned geometry "
-        "(false: as if every target were always detected)",
+        "book each update at its expected detection probability Pd at the planned geometry, "
+        "with clutter the PDA information reduction q2 (false: as if every target were "
+        "always detected)",
         model=True,
     )  # fmt: skip
     robust_separation: bool = key(
@@ -279,13 +280,13 @@ class Scenario:
         "sensor.clutter_rate", float, 0.0,
         "lambda: mean false alarms per scan (Poisson), uniform over the footprint (the disk "
         "of sensor.max_range, which it needs); > 0 makes detections unlabelled",
-        bounds=(0.0, 1000.0),
+        bounds=(0.0, 1000.0), model=True,
     )  # fmt: skip
     gate_probability: float = key(
         "tracker.gate_probability", float, 0.99,
         "P_G: the chi-square gate (2 dof) holds a detection of the target with this "
         "probability; used when detections are unlabelled",
-        bounds=(0.0, 1.0), open="both",
+        bounds=(0.0, 1.0), open="both", model=True,
     )  # fmt: skip
     q_tilde: float = key(
         "target_motion.process_noise", float, 0.05, "q_tilde [m^2/s^3]",

@@ -27,6 +27,14 @@ R_max - w, exactly 0 beyond R_max). With no range limit (R_max = 0: off) Pd = pd
 rho is regularised, sqrt(|d|^2 + eps^2) with eps = 1 mm, so its derivative exists right
 above a target. False alarms: a Poisson number (mean lambda, ``sensor.clutter_rate``) per
 scan, uniform over the footprint, the ground disk of radius R_max around the UAV.
+
+The PDA information reduction factor (docs/model.md, 9a) books clutter in the plan:
+
+    q2 = Pd P_G / (1 + a n Pd^-b),   n = lambda gamma sqrt(det S) / R_max^2
+
+n the expected false alarms in the chi-square gate (area pi gamma sqrt(det S) of the
+clutter density lambda / (pi R_max^2)); the form is Kershaw and Evans' (1994), (a, b)
+fitted to the definition by tools/fit_pda_q2.py.
 """
 
 from __future__ import annotations
@@ -72,6 +80,25 @@ def detection_probability(target_xy, uav_xy, pd0: float, max_range: float, fallo
     dy = target_xy[1] - uav_xy[1]
     rho = ops(dx, dy).sqrt(dx * dx + dy * dy + RANGE_EPS**2)
     return pd0 * smoothstep((max_range - rho) / falloff)
+
+
+#: (a, b) of q2 = Pd P_G / (1 + a n Pd^-b), fitted by tools/fit_pda_q2.py (P_G = 0.99)
+PDA_Q2_FIT = (0.5573, 1.3816)
+PD_FLOOR = 1e-3  # Pd^-b is evaluated at max(Pd, this): finite, and q2 ~ Pd below it
+
+
+def clutter_in_gate(S, clutter_rate: float, max_range: float, gamma: float):
+    """n = lambda gamma sqrt(det S) / R_max^2: the expected false alarms inside the gate
+    d2 < gamma of innovation covariance S (2x2; numbers or SX)."""
+    det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+    return clutter_rate * gamma * ops(det).sqrt(det) / max_range**2
+
+
+def information_reduction(pd, gate_probability: float, n):
+    """q2 = Pd P_G / (1 + a n max(Pd, PD_FLOOR)^-b) (numbers or SX)."""
+    a, b = PDA_Q2_FIT
+    o = ops(pd, n)
+    return pd * gate_probability / (1.0 + a * n * o.fmax(pd, PD_FLOOR) ** (-b))
 
 
 def footprint_points(uav_xy: np.ndarray, radius: float, n: int, rng: np.random.Generator):

@@ -233,6 +233,17 @@ OBJECTIVES = [
         },
         id="ectg-team-pd",
     ),
+    # with clutter: the PDA information reduction q2 instead of Pd
+    pytest.param(
+        {
+            "planner.ectg": "team",
+            "sensor.max_range": 450.0,
+            "sensor.range_falloff": 250.0,
+            "sensor.detection_probability": 0.8,
+            "sensor.clutter_rate": 3.0,
+        },
+        id="ectg-team-clutter",
+    ),
 ]
 
 # three_uav with the outer UAVs 2000 m apart (comm range 1500 m, at most ~340 m closer within

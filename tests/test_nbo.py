@@ -86,6 +86,28 @@ CASES = [  # (N, M, H, L, which scenario, network faults)
     (2, 2, 4, 1, "two", {"sensor.max_range": 450.0, "sensor.range_falloff": 300.0}),
     (3, 2, 4, 1, "three", {"sensor.max_range": 500.0, "sensor.detection_probability": 0.7}),
     (2, 2, 4, 1, "two", {**DELAYED, "sensor.detection_probability": 0.6}),
+    # with clutter: the PDA information reduction q2
+    (
+        2,
+        2,
+        4,
+        1,
+        "two",
+        {"sensor.max_range": 450.0, "sensor.range_falloff": 300.0, "sensor.clutter_rate": 4.0},
+    ),  # fmt: skip
+    (
+        3,
+        2,
+        4,
+        1,
+        "three",
+        {
+            **DELAYED,
+            "sensor.max_range": 600.0,
+            "sensor.clutter_rate": 2.0,
+            "sensor.detection_probability": 0.8,
+        },
+    ),  # fmt: skip
     # unaware: booked as if always detected
     (2, 2, 4, 1, "two", {"sensor.max_range": 300.0, "planner.sensing_aware": False}),
 ]

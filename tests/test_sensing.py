@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 
 from nbo_casadi.scenario import ScenarioError, load_scenario
-from nbo_casadi.sensor import detection_probability, footprint_points, smoothstep
+from nbo_casadi.sensor import (
+    PDA_Q2_FIT,
+    detection_probability,
+    footprint_points,
+    information_reduction,
+    smoothstep,
+)
 from nbo_casadi.simulation import run, scan, sense_and_track, start
 from nbo_casadi.targets import cv_model
 from nbo_casadi.tracker import (
@@ -23,7 +29,7 @@ from nbo_casadi.tracker import (
     mahalanobis2,
 )
 
-from .conftest import SCENARIOS
+from .conftest import SCENARIOS, load_tool
 
 
 def scene(name="two_uav", **keys):
@@ -406,13 +412,14 @@ def _one_step_trace(sc, target, covariance):
     return float(problem.terms(x, p).trace[0, 0])
 
 
-@pytest.mark.parametrize("aware", [True, False])
-def test_the_expected_update_is_booked_as_computed_by_hand(aware):
+@pytest.mark.parametrize("aware, clutter", [(True, 0.0), (False, 0.0), (True, 3.0), (False, 3.0)])
+def test_the_expected_update_is_booked_as_computed_by_hand(aware, clutter):
     sc = scene(
         **{
             "sensor.max_range": 500.0,
             "sensor.range_falloff": 200.0,
             "sensor.detection_probability": 0.9,
+            "sensor.clutter_rate": clutter,
             "planner.ectg": "none",
             "planner.sensing_aware": aware,
         }
@@ -438,6 +445,12 @@ def test_the_expected_update_is_booked_as_computed_by_hand(aware):
     pd = 0.9 * (10 * t**3 - 15 * t**4 + 6 * t**5) if aware else 1.0
     S = Pm[0:2, 0:2] + R
     K = Pm[:, 0:2] @ np.linalg.inv(S)
+    if aware and clutter:  # q2 = Pd P_G / (1 + a n Pd^-b), n the false alarms in the gate
+        a, b = PDA_Q2_FIT
+        gamma = -2 * np.log(1 - 0.99)
+        n = clutter / (np.pi * 500.0**2) * np.pi * gamma * np.sqrt(np.linalg.det(S))
+        assert 0.05 < n < 1.0
+        pd = pd * 0.99 / (1 + a * n * pd ** (-b))
     expected = np.trace(Pm - pd * K @ S @ K.T)
     assert 0.3 < pd < 0.9 or not aware
     assert _one_step_trace(sc, target, P0) == pytest.approx(expected, rel=1e-10)
@@ -478,3 +491,21 @@ def test_the_figures_draw_every_false_alarm_and_missed_target(tmp_path):
     assert drawn["+"] == r.metrics["missed_detections"] > 0
     assert r.plot_report(tmp_path / "report.png").stat().st_size > 10_000
     assert r.animate(tmp_path / "a.gif")[0].stat().st_size > 10_000
+
+
+def test_the_q2_closed_form_follows_its_definition():
+    """The fitted closed form against the Monte Carlo of the PDA definition (tools/
+    fit_pda_q2.py); and its limits: Pd P_G without clutter, falling with clutter."""
+    mc = load_tool("fit_pda_q2").q2_monte_carlo
+    for pd, n in [(1.0, 0.0), (0.9, 0.1), (0.7, 0.5), (0.9, 1.0), (0.5, 2.0), (1.0, 4.0)]:
+        exact = mc(pd, 0.99, max(n, 1e-9), 40_000, seed=7)
+        assert information_reduction(pd, 0.99, n) == pytest.approx(exact, abs=0.05)
+    assert mc(0.8, 0.99, 1e-9, 20_000) == pytest.approx(0.8 * 0.99, abs=0.01)
+    q = [information_reduction(0.8, 0.99, n) for n in (0.0, 0.5, 1.0, 2.0)]
+    assert q[0] == pytest.approx(0.8 * 0.99) and all(np.diff(q) < 0)
+
+
+def test_the_reference_carries_the_same_q2_constants():
+    from nbo_casadi import reference
+
+    assert reference.PDA_Q2_FIT == PDA_Q2_FIT

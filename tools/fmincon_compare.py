@@ -57,6 +57,7 @@ from nbo_casadi.nbo import (  # noqa: E402
 from nbo_casadi.policies import view_inputs  # noqa: E402
 from nbo_casadi.scenario import ScenarioError, load_scenario  # noqa: E402
 from nbo_casadi.search import true_cost  # noqa: E402
+from nbo_casadi.sensor import PDA_Q2_FIT  # noqa: E402
 from nbo_casadi.simulation import act, sense_and_track, start, views  # noqa: E402
 
 TOOLS = Path(__file__).resolve().parent
@@ -357,6 +358,10 @@ def octave_fmincon(scenario, agent, controls0, sequence, ref: dict, algorithm: s
         "pd0": sc.detection_probability,
         "max_range": sc.max_range,
         "range_falloff": sc.range_falloff,
+        "clutter_rate": sc.clutter_rate,
+        "gate_probability": sc.gate_probability,
+        "q2_a": PDA_Q2_FIT[0],
+        "q2_b": PDA_Q2_FIT[1],
         "agent": agent + 1,  # Octave is 1-based
         "beta": float(ref["beta"]),
         "controls0": np.asarray(controls0, float).tolist(),  # (N, H, 2)

@@ -8,7 +8,8 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
   %   s_{k+1}  = kin(s_k, a_k),  V' = min(max(V + f T, Vmin), Vmax)  (clip in the simulation)
   %   xi_{k+1} = F xi_k,  P- = F P F' + Q
   %   P+ = update(P-, R(xi_{k+1}, s^j_{k+1})) for each booked sensor j, Pd of it with a
-  %        sensor that misses and a sensing-aware plan (P- - Pd (P- - update(P-)), pd_of)
+  %        sensor that misses and a sensing-aware plan (P- - Pd (P- - update(P-)), pd_of;
+  %        with clutter q2 instead of Pd, share_of)
   %   P+ = update(P+, R(xi_{l_k}, s^{g_k}_{l_k})) if a message (g_k, l_k) has a path: booked
   %        at node k + 1 + d.delay, d.keep = 1 - p of it (P+ - keep (P+ - update(P+))); after
   %        the horizon in the end covariance the ECTG starts from
@@ -78,8 +79,8 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
       P = F * P * F' + Q;
       for j = 1:N
         if d.sense(j)
-          txy = xi(k + 1, 1:2);  uxy = uav_xy (traj, d, j, k);
-          P = P - pd_of (txy, uxy, d) * (P - kupdate (P, sensor_cov (txy, uxy, d), Hm));
+          txy = xi(k + 1, 1:2);  uxy = uav_xy (traj, d, j, k);  R = sensor_cov (txy, uxy, d);
+          P = P - share_of (P, R, txy, uxy, d) * (P - kupdate (P, R, Hm));
         end
       end
       sent = k - d.delay;               % the plan step whose message arrives now
@@ -118,9 +119,9 @@ function P = booked (P, sent, m, xi, traj, lengths, d, Hm)
     else
       txy = xi(n + 1, 1:2);
     end
-    uxy = uav_xy (traj, d, g, n);
-    Pu = kupdate (P, sensor_cov (txy, uxy, d), Hm);
-    P = P - d.keep * pd_of (txy, uxy, d) * (P - Pu);   % expected over arrival and detection
+    uxy = uav_xy (traj, d, g, n);  R = sensor_cov (txy, uxy, d);
+    Pu = kupdate (P, R, Hm);
+    P = P - d.keep * share_of (P, R, txy, uxy, d) * (P - Pu);   % expected: arrival, detection
   end
 end
 
@@ -162,6 +163,18 @@ function R = sensor_cov (txy, uxy, d)
   G = [cos(b), -sin(b); sin(b), cos(b)];
   var_g = (d.range_std_frac * sqrt (dx^2 + dy^2))^2 + (d.bearing_std * d.altitude)^2;
   R = G * diag ([var_g, (d.bearing_std * r)^2]) * G';   % ground share of range and angle
+end
+
+function q = share_of (P, R, txy, uxy, d)
+  % the booked share of an update: Pd, or with clutter (d.clutter_rate > 0) the PDA
+  % information reduction q2 = Pd P_G / (1 + a n max(Pd, 1e-3)^-b), n = lambda gamma
+  % sqrt(det S) / R_max^2, S = P(1:2, 1:2) + R, gamma = -2 log(1 - P_G)
+  q = pd_of (txy, uxy, d);
+  if d.pd_booked && d.clutter_rate > 0
+    gamma = -2 * log (1 - d.gate_probability);
+    n = d.clutter_rate * gamma * sqrt (det (P(1:2, 1:2) + R)) / d.max_range^2;
+    q = q * d.gate_probability / (1 + d.q2_a * n * max (q, 1e-3)^(-d.q2_b));
+  end
 end
 
 function p = pd_of (txy, uxy, d)
