@@ -72,3 +72,14 @@ def tiny(two_uav):
         steps=3,
         **{"planner.horizon": 3, "planner.history": 0, "planner.search": "exhaustive"},
     )
+
+
+def skip_or_fail(why: str | None, env: str, hint: str = "") -> None:
+    """An optional dependency's gate: nothing when ``why`` is None (it is there); else skip
+    the test, or fail it when the environment variable ``env`` is "1" (.ci/run sets these
+    once it has installed the dependency), so a CI log says "passed" only where it ran."""
+    if why is None:
+        return
+    if os.environ.get(env) == "1":
+        pytest.fail(f"{why}, but {env}=1 says it is installed")
+    pytest.skip(f"{why}{hint}")

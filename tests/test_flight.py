@@ -19,6 +19,8 @@ from nbo_casadi.flight import frames
 from nbo_casadi.kinematics import uav_step
 from nbo_casadi.scenario import ScenarioError, load_scenario, parse_scenario
 
+from .conftest import skip_or_fail
+
 SCENES = os.path.join(os.path.dirname(__file__), "..", "scenarios")
 
 
@@ -27,11 +29,7 @@ def jsbsim():
     """Skip (or, with NBO_REQUIRE_JSBSIM=1, fail) unless the jsbsim package imports."""
     from nbo_casadi.flight.fdm import missing
 
-    if (why := missing()) is None:
-        return
-    if os.environ.get("NBO_REQUIRE_JSBSIM") == "1":
-        pytest.fail(f"{why}, but NBO_REQUIRE_JSBSIM=1 says it is installed")
-    pytest.skip(why)
+    skip_or_fail(missing(), "NBO_REQUIRE_JSBSIM")
 
 
 # --- frames (no FDM) -----------------------------------------------------------------------

@@ -4,7 +4,6 @@ differences), and the reference's independence from CasADi."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
@@ -17,7 +16,7 @@ from nbo_casadi.network import relay_paths
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import true_cost
 
-from .conftest import ROOT, load_tool
+from .conftest import ROOT, load_tool, skip_or_fail
 
 fc = load_tool("fmincon_compare")
 
@@ -297,12 +296,11 @@ def _octave_snapshot(request, scene: str, objective: dict, step: int, agent: int
 @pytest.fixture(scope="session")
 def octave():
     """Skip (or, with NBO_REQUIRE_OCTAVE=1, fail) unless Octave's fmincon can be called."""
-    if fc.octave_available():
-        return
-    why = "GNU Octave with its optim package (fmincon) not found"
-    if os.environ.get("NBO_REQUIRE_OCTAVE") == "1":
-        pytest.fail(f"{why}, but NBO_REQUIRE_OCTAVE=1 says it is installed")
-    pytest.skip(f"{why} (Debian/Ubuntu: apt-get install octave octave-optim)")
+    skip_or_fail(
+        None if fc.octave_available() else "GNU Octave with its optim package (fmincon) not found",
+        "NBO_REQUIRE_OCTAVE",
+        " (Debian/Ubuntu: apt-get install octave octave-optim)",
+    )
 
 
 @pytest.mark.parametrize("objective", OBJECTIVES)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import datetime
 import itertools
 import math
-import os
 
 import numpy as np
 import pytest
@@ -14,6 +13,8 @@ import pytest
 from nbo_casadi.metrics import assignment, gospa, ospa
 from nbo_casadi.scenario import replace
 from nbo_casadi.simulation import run
+
+from .conftest import skip_or_fail
 
 
 def test_the_assignment_is_the_cheapest_permutation():
@@ -92,16 +93,15 @@ def test_ospa_at_p_2_assigns_by_the_squared_distances():
 
 
 def _stone_soup_ospametric():
-    """Stone Soup's OSPA module. Without Stone Soup the comparison skips; with
-    NBO_REQUIRE_STONESOUP=1 (.ci/run sets it: the test extra installs Stone Soup) it fails
-    instead, so a CI log can only say "passed" when the comparison ran."""
+    """Stone Soup's OSPA module (skip_or_fail: NBO_REQUIRE_STONESOUP)."""
     try:
         from stonesoup.metricgenerator import ospametric
     except ImportError as exc:
-        why = f"Stone Soup cannot be imported ({exc})"
-        if os.environ.get("NBO_REQUIRE_STONESOUP") == "1":
-            pytest.fail(f"{why}, but NBO_REQUIRE_STONESOUP=1 says it is installed")
-        pytest.skip(f"{why}; pip install -e '.[test]' installs it")
+        skip_or_fail(
+            f"Stone Soup cannot be imported ({exc})",
+            "NBO_REQUIRE_STONESOUP",
+            "; pip install -e '.[test]' installs it",
+        )
     return ospametric
 
 

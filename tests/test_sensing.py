@@ -4,7 +4,6 @@ and Stone Soup."""
 
 import datetime
 import itertools
-import os
 
 import casadi as ca
 import numpy as np
@@ -29,7 +28,7 @@ from nbo_casadi.tracker import (
     mahalanobis2,
 )
 
-from .conftest import SCENARIOS, load_tool
+from .conftest import SCENARIOS, load_tool, skip_or_fail
 
 
 def scene(name="two_uav", **keys):
@@ -299,14 +298,15 @@ def test_out_of_sequence_unlabelled_fusion_equals_time_ordered():
 
 # ----- Stone Soup ------------------------------------------------------------------------------
 def _stone_soup():
-    """Without Stone Soup the comparison skips; with NBO_REQUIRE_STONESOUP=1 it fails."""
+    """Stone Soup imports, or the test skips (fails with NBO_REQUIRE_STONESOUP=1)."""
     try:
         import stonesoup  # noqa: F401
     except ImportError as exc:
-        why = f"Stone Soup cannot be imported ({exc})"
-        if os.environ.get("NBO_REQUIRE_STONESOUP") == "1":
-            pytest.fail(f"{why}, but NBO_REQUIRE_STONESOUP=1 says it is installed")
-        pytest.skip(f"{why}; pip install -e '.[test]' installs it")
+        skip_or_fail(
+            f"Stone Soup cannot be imported ({exc})",
+            "NBO_REQUIRE_STONESOUP",
+            "; pip install -e '.[test]' installs it",
+        )
 
 
 SS_ORDER = [0, 2, 1, 3]  # Stone Soup's (x, vx, y, vy) from ours (x, y, vx, vy)
