@@ -2,7 +2,7 @@
 chapter 6), one per UAV at the FDM rate (docs/model.md, "Flying on JSBSim").
 
 Transfer-function coefficients of the Aerosonde at the design airspeed V* and density rho
-(section 5.4), with Gamma = Jx Jz - Jxz^2, Gamma3 = Jz / Gamma, Gamma4 = Jxz / Gamma:
+(section 5.4), with Gamma = Jx Jz - Jxz^2, Gamma3 = Jz / Gamma, Gamma4 = Jxz / Gamma::
 
     roll     a_phi1 = -1/2 rho V*^2 S b C_pp b / (2 V*),   a_phi2 = 1/2 rho V*^2 S b C_pda
              C_pp = Gamma3 C_lp + Gamma4 C_np,   C_pda = Gamma3 C_lda + Gamma4 C_nda
@@ -12,7 +12,7 @@ Transfer-function coefficients of the Aerosonde at the design airspeed V* and de
              a_V2 = rho S_prop C_prop k_motor^2 dt* / m
 
 The loops and their gains (section 6.3, with e_max the error that saturates the surface,
-zeta the damping, omega the natural frequency):
+zeta the damping, omega the natural frequency)::
 
     roll     da = kp_phi (phi_c - phi) + ki_phi int(phi_c - phi) - kd_phi p          (6.6)
              kp_phi = da_max / e_phi_max,  omega_phi = sqrt(|a_phi2| da_max / e_phi_max)

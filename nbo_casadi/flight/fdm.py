@@ -4,7 +4,7 @@
 One guidance step of length T from the scenario state s = (x, y, V, theta) and command
 a = (f, phi): for every FDM tick (dt, T / dt of them) the autopilot holds bank phi, the
 airspeed reference V_r(t) = clip(V_r + f t, Vmin, Vmax) and the altitude h; the wind is the
-step's ground drift d (mean wind plus gust, :func:`nbo_casadi.simulation.drift`) held over
+step's ground drift d (mean wind plus gust, ``nbo_casadi.simulation.drift``) held over
 the step. The next scenario state reads the FDM: position by :mod:`nbo_casadi.flight.frames`,
 V the true airspeed, theta the heading of the air-relative velocity (unwrapped to the last).
 The scenario's bank turns theta counter-clockwise (left) for phi > 0; the FDM's turns right
