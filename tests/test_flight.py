@@ -252,3 +252,33 @@ def test_the_flown_world_is_outside_the_separation_guarantee(jsbsim):
         os.path.join(SCENES, "two_uav_flight.yaml"), {"world.dynamics": "kinematic"}
     )
     assert outside_guarantee(kin) is None
+
+
+def test_flight_twin_pairs_a_flown_run_with_its_kinematic_twin(jsbsim, tmp_path):
+    """tools/flight_twin.py: both runs start at the scenario's states, the first step's
+    command is the same (same state, same draws), so after it the two paths differ by one
+    step's tracking error (under the 6.2 m docs/model.md 16 measured); the kinematic twin is
+    the plain kinematic run; the FDM clock counts time inside the flown run and unpatches."""
+    from nbo_casadi.flight.fdm import FlownUAV
+    from nbo_casadi.simulation import run
+
+    from .conftest import load_tool
+
+    tool = load_tool("flight_twin")
+    before = (FlownUAV.__init__, FlownUAV.fly)
+    path = os.path.join(SCENES, "two_uav_flight.yaml")
+    r = tool.twin_runs(tool.Path(path), seed=2, policy="fixed", steps=3)
+    assert (FlownUAV.__init__, FlownUAV.fly) == before
+    gap = tool.path_gap(r["flown"], r["kinematic"])
+    assert gap.shape == (3, 2)
+    assert gap[0] == pytest.approx([0.0, 0.0], abs=1e-9)
+    assert np.all(gap[1] > 1e-3) and np.all(gap[1] < 6.5)
+    assert 0.0 < r["fdm_seconds"] < r["flown"].wall_time
+    twin = run(load_scenario(path, {"steps": 3, "world.dynamics": "kinematic"}), 2, "fixed")
+    untimed = {k for k in twin.metrics if k.startswith("decision_time")}
+    assert {k: v for k, v in twin.metrics.items() if k not in untimed} == {
+        k: v for k, v in r["kinematic"].metrics.items() if k not in untimed
+    }
+    assert twin.steps[-1]["uavs"] == r["kinematic"].steps[-1]["uavs"]
+    png = tool.plot(r["flown"], r["kinematic"], tmp_path / "twin.png", "t")
+    assert png.stat().st_size > 0
