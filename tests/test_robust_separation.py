@@ -5,13 +5,14 @@ reject it, and in closed loop no policy comes closer than s under the adversary.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
 
 from nbo_casadi import backup, loiter
 from nbo_casadi.cli import EXIT_BAD_INPUT, solve_main
-from nbo_casadi.scenario import ScenarioError, parse_scenario, replace
+from nbo_casadi.scenario import ScenarioError, load_scenario, parse_scenario, replace
 from nbo_casadi.simulation import run
 
 from .conftest import SCENARIOS, load_tool
@@ -253,3 +254,61 @@ def test_the_worlds_outside_the_proof_are_named_on_the_users_screen(
     warn_unrecoverable(sc, "nbo-solve")
     said = capsys.readouterr().err
     assert ("not guaranteed in this world" in said) == (not covered)
+
+
+# ----- the stress set flown on JSBSim (tools/stress_separation.py --world flown) -----------------
+
+
+def test_the_flown_family_flies_the_flight_scenes_band_with_the_speeds_in_order():
+    tool = load_tool("stress_separation")
+    flight = load_scenario(SCENARIOS / "two_uav_flight.yaml")
+    robust, nominal = tool.world_draws("flown", 3), tool.world_draws("flown", 2, margins="nominal")
+    assert robust == [robust[0]] * 3 and len(nominal) == 2
+    assert robust[0] == {
+        "world.dynamics": "jsbsim",
+        "uav.speed_min": 22.0,
+        "uav.speed_max": 30.0,
+        "wind.gust_bound": round(loiter.largest_bound(flight) - 0.01, 3),
+    }
+    assert nominal[0] == {
+        "world.dynamics": "jsbsim",
+        "uav.speed_min": 22.0,
+        "uav.speed_max": 30.0,
+        "planner.robust_separation": False,
+    }
+    # two_uav's 10-30 m/s onto 22-30: V' = 22 + (V - 10) 8 / 20
+    spec = {"uavs": [{"x": 1.0, "y": 2.0, "speed": v, "heading_deg": 30.0} for v in (10, 20, 30)]}
+    spec["targets"], spec["planner"] = [], {}
+    mapped = tool.flown_spec(spec)
+    assert [u["speed"] for u in mapped["uavs"]] == [22.0, 26.0, 30.0]
+    assert [(u["x"], u["y"], u["heading_deg"]) for u in mapped["uavs"]] == [(1.0, 2.0, 30.0)] * 3
+
+
+def test_a_flown_stress_row_flies_jsbsim_and_counts_the_logged_intervals(monkeypatch):
+    from nbo_casadi.flight.fdm import missing
+
+    if (why := missing()) is not None:
+        if os.environ.get("NBO_REQUIRE_JSBSIM") == "1":
+            pytest.fail(f"{why}, but NBO_REQUIRE_JSBSIM=1 says it is installed")
+        pytest.skip(why)
+    tool = load_tool("stress_separation")
+    name, spec = tool.stress_scenes(2, seed=0)[1]  # overtaking: 10-18 m/s behind 24-30 m/s
+    ran = []
+
+    def recorded(sc):
+        ran.append(sc)
+        return run(sc)
+
+    monkeypatch.setattr(tool, "run", recorded)
+    keys = tool.world_draws("flown", 1, margins="nominal")[0]
+    row = tool.run_scene((name, spec, "fixed", 4, 3, "flown", keys, "recoverable"))
+    (sc,) = ran
+    assert sc.dynamics == "jsbsim" and (sc.v_min, sc.v_max) == (22.0, 30.0)
+    speeds = [u["speed"] for u in spec["uavs"]]
+    assert [st[2] for st in sc.uav_states] == pytest.approx(
+        [22 + (v - 10) * 0.4 for v in speeds], abs=5e-4
+    )  # to 1e-3
+    assert row["world"] == "flown" and row["error"] is None and row["steps"] == 4
+    assert row["pair_steps"] == 3  # one pair, the 3 logged intervals: the last is the FDM's
+    calm = tool.run_scene((name, spec, "fixed", 4, 3, "calm", {}, "recoverable"))
+    assert calm["pair_steps"] == 4  # the kinematic world's last step extrapolated

@@ -32,7 +32,15 @@ given, and the first n scenes draw alike whatever ``--scenes``:
 - ``mixed``: a wind, gusts and lags as above, drawn together;
 - ``adversarial``: ``wind.gust_model: toward-nearest`` at ``wind.gust_bound`` b
   (``--gust-bound``, default 1 m/s): every step each UAV is pushed at b toward its nearest
-  other UAV. Nothing is drawn.
+  other UAV. Nothing is drawn;
+- ``flown``: every UAV flown on JSBSim (``world.dynamics: jsbsim``, the Aerosonde under its
+  autopilot, calm air) while the planners keep the kinematic model. The Aerosonde cannot fly
+  the model's 10 m/s: the scene flies the speed band of ``scenarios/two_uav_flight.yaml``
+  (22-30 m/s), its drawn start speeds mapped linearly from the model's band onto it
+  (:func:`flown_spec`: the order of the speeds, an overtaking's faster UAV, is kept). With
+  the robust margins the separation is kept for the largest gust bound that band rejects
+  (``wind.gust_bound``, ``nbo_casadi.loiter.largest_bound``), below the autopilot's
+  measured tracking error (docs/model.md, 16): no world of the proof. Nothing is drawn.
 Margins (``--margins``). ``robust`` (the default, as the product ships): the separation
 is kept for what is stated, the adversary's bound b, the lags (the protocol flies them),
 and for the Gaussian families a bound of ``--bound-sigmas`` k sigma (``wind.gust_bound``,
@@ -98,7 +106,7 @@ CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
 ECTGS = ("none", "team", "own")
 KINDS = ("head_on", "overtake", "converge", "random")
-WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial")
+WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial", "flown")
 GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rate with its CI
 # the families the separation is guaranteed in, with the robust margins (--margins robust)
 # and with the calm ones
@@ -111,6 +119,7 @@ GUST_STD_MAX = 3.0  # m/s: the largest gust std drawn
 GUST_TIME = 10.0  # s: the gusts' correlation time
 LAG_MAX = 2.0  # s: the largest bank or speed time constant drawn
 SCENARIO_FILE = "scenarios/two_uav.yaml"  # the model of every scene, from the repository root
+FLOWN_FILE = "scenarios/two_uav_flight.yaml"  # the flown family's speed band is this scene's
 
 
 def _uav(x, y, speed, heading):
@@ -126,6 +135,37 @@ def _target(x, y, vx=0.0, vy=0.0):
 def _model():
     """The shipped two_uav model the scenes run on (read once)."""
     return load_scenario(ROOT / SCENARIO_FILE)
+
+
+@functools.cache
+def _flown_model():
+    """The shipped flight scene, whose speed band the flown family flies (read once)."""
+    return load_scenario(ROOT / FLOWN_FILE)
+
+
+def flown_keys(margins: str = "robust") -> dict:
+    """The dotted keys of the flown family on the shipped model (module docstring): JSBSim,
+    the flight scene's speed band, and with ``robust`` margins the largest gust bound that
+    band rejects (less 0.01 m/s: it is known to 1e-3)."""
+    fm = _flown_model()
+    keys = {"world.dynamics": "jsbsim", "uav.speed_min": fm.v_min, "uav.speed_max": fm.v_max}
+    if margins == "robust":
+        keys["wind.gust_bound"] = round(largest_bound(fm) - 0.01, 3)
+    else:
+        keys["planner.robust_separation"] = False
+    return keys
+
+
+def flown_spec(spec: dict) -> dict:
+    """The scene with its UAVs' start speeds mapped linearly from the model's band
+    [Vmin, Vmax] onto the flight scene's, V' = V'min + (V - Vmin) (V'max - V'min) /
+    (Vmax - Vmin) (rounded to 1e-3)."""
+    m, fm = _model(), _flown_model()
+    scale = (fm.v_max - fm.v_min) / (m.v_max - m.v_min)
+    uavs = [
+        {**u, "speed": round(fm.v_min + (u["speed"] - m.v_min) * scale, 3)} for u in spec["uavs"]
+    ]
+    return {**spec, "uavs": uavs}
 
 
 def _recoverable(uavs: list[dict]) -> bool:
@@ -214,6 +254,8 @@ def world_draws(
     nominal = {"planner.robust_separation": False} if margins == "nominal" else {}
     if family == "calm":
         return [{} for _ in range(count)]
+    if family == "flown":
+        return [flown_keys(margins) for _ in range(count)]
     if family == "adversarial":
         return [
             {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound), **nominal}
@@ -291,10 +333,15 @@ def pair_steps(log: list[dict], sc) -> tuple[int, int]:
     """(UAV pairs x steps, those closer than s at the step or on the way to the next): the
     simulator's ``separation_violated`` per pair instead of per step. Each UAV flies straight
     to the next logged position; after the last step, to where its logged state and drift
-    (the mean wind plus its logged gust) take it. Raises when a step's least distance is
-    not the simulator's ``min_uav_distance_to_next``."""
+    (the mean wind plus its logged gust) take it, except in a flown world (world.dynamics:
+    jsbsim), where the kinematic step is not where the FDM goes: there the last step is left
+    out (the row's ``violations``, the simulator's, still count it). Raises when a step's
+    least distance is not the simulator's ``min_uav_distance_to_next``."""
     if not log:
         return 0, 0
+    if sc.dynamics != "kinematic":
+        positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log]
+        return _pair_counts(log, positions, sc)
     last = np.asarray(log[-1]["uavs"], float)
     drift = np.asarray(sc.wind, float) + np.asarray(log[-1].get("gusts", 0.0), float)
     drift = np.broadcast_to(drift, last[:, 0:2].shape)
@@ -303,7 +350,13 @@ def pair_steps(log: list[dict], sc) -> tuple[int, int]:
         [flown_step(u, (0.0, 0.0), sc, d)[0][0:2] for u, d in zip(last, drift, strict=True)]
     )
     positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log] + [after]
-    a, b = np.triu_indices(len(last), 1)
+    return _pair_counts(log, positions, sc)
+
+
+def _pair_counts(log: list[dict], positions: list, sc) -> tuple[int, int]:
+    """(pairs x intervals, those closer than s) over the straight flights between
+    consecutive ``positions``, each checked against the step's logged least distance."""
+    a, b = np.triu_indices(len(positions[0]), 1)
     close = 0
     for k, (p0, p1) in enumerate(zip(positions[:-1], positions[1:], strict=True)):
         along = np.linalg.norm(closest_point(p0[a] - p0[b], p1[a] - p1[b]), axis=-1)
@@ -314,7 +367,7 @@ def pair_steps(log: list[dict], sc) -> tuple[int, int]:
                 f"simulator's {logged} m"
             )
         close += int(np.sum(along < sc.min_separation - SEPARATION_TOL))
-    return len(log) * len(a), close
+    return (len(positions) - 1) * len(a), close
 
 
 SPREADS = (1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)  # --starts recoverable: the factors tried
@@ -360,6 +413,8 @@ def run_scene(args: tuple) -> dict:
     name, spec, policy, steps, horizon, *world = args
     family, disturbance, starts = (*world, "drawn")[:3] if world else (None, None, "drawn")
     factor = 1.0
+    if family == "flown":
+        spec = flown_spec(spec)
     if family is not None and starts == "recoverable":
         spec, factor, sc = recoverable_start(name, spec, policy, steps, horizon, disturbance)
     else:
