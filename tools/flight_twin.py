@@ -173,7 +173,7 @@ def main(argv=None) -> int:
         + ", ".join(f"{g:.1f}" for g in gap.max(axis=0))
     )
     title = (
-        f"{args.scenario.stem}, {flown.policy}, seed {seed}: "
+        f"{args.scenario.stem}, {flown.policy}, seed {seed}\n"
         "JSBSim (solid) and its kinematic twin (dashed)"
     )
     plot(flown, twin, args.out, title, args.dpi)
