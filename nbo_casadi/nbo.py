@@ -28,6 +28,7 @@ with the weight w of the booking: 1 for the agent's own sensor, (1 - p) for a me
 delay-aware plan), times Pd at the planned geometry (target and sensing UAV) when the sensor
 misses and the planner is sensing-aware, or with clutter the PDA information reduction q2
 (docs/model.md, 9a): the expected update.
+
     c_k      = sum_m Tr P+_{m,k+1} + beta alpha D_k,   J = sum_k c_k + sum_m ECTG_m
 
 with D_k the smooth length of the fixed relay path at the planned positions of step k, and
