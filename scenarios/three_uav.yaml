@@ -1,4 +1,4 @@
-# The paper's Fig 1 scene: two UAVs, two targets starting at the bottom, the right one heading
+# The paper's Fig 9 scene: three UAVs, two targets starting at the bottom, the right one heading
 # north-east, the left one north-west. Values the paper does not give: docs/model.md, 1.
 name: three_uav
 description: "Three UAVs track two targets (paper Fig 9)"
