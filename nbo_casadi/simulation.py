@@ -21,6 +21,7 @@ broadcast). A wind-aware planner reads its view in the air mass of the mean wind
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -503,8 +504,14 @@ def sense_and_track(state: RunState) -> list[Observation]:
 
 
 def in_air_mass(scenario: Scenario) -> bool:
-    """Whether the planners and the backup protocol work in the air mass of the mean wind."""
+    """Whether the planners work in the air mass of the mean wind (they know it)."""
     return scenario.wind_aware and any(scenario.wind)
+
+
+def protocol_in_air_mass(scenario: Scenario) -> bool:
+    """Whether the backup protocol works in the air mass: under any mean wind, whether or
+    not the planners know it, since a committed disk drifts with the air."""
+    return any(scenario.wind)
 
 
 def autopilot(world: World) -> tuple[np.ndarray, np.ndarray] | None:
@@ -516,9 +523,9 @@ def autopilot(world: World) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def protocol_states(scenario: Scenario, states: np.ndarray, step: int) -> np.ndarray:
-    """The UAV states at ``step`` in the axes the planners and the protocol work in: the air
-    mass of the mean wind when the planner knows it (:func:`in_air_mass`), else the ground."""
-    if not in_air_mass(scenario):
+    """The UAV states at ``step`` in the axes the protocol works in: the air mass of the mean
+    wind (:func:`protocol_in_air_mass`), else the ground."""
+    if not protocol_in_air_mass(scenario):
         return states
     out = np.array(states, float)
     out[:, 0:2] -= wind.air_offset(scenario.wind, step, scenario.T)
@@ -532,6 +539,11 @@ def views(state: RunState) -> list[AgentView]:
     out = [agent_view(a, state.step, state.world, s.history) for a in state.agents]
     if in_air_mass(s):
         out = [wind.air_view(v, s.wind, s.T) for v in out]
+    elif protocol_in_air_mass(s) and state.world.backup_disks is not None:
+        # a planner that does not know the wind proposes in ground axes: the committed
+        # disks (air mass) where they are now
+        disks = wind.ground_disks(state.world.backup_disks, s.wind, state.step, s.T)
+        out = [dataclasses.replace(v, backup_disks=disks) for v in out]
     return out
 
 

@@ -83,3 +83,9 @@ def air_view(view, wind, T: float):
         track_means=tracks,
         track_history=view.track_history - past,
     )
+
+
+def ground_disks(disks: list, wind, step: int, T: float) -> list:
+    """Disks (c, r) of the air mass in ground axes at ``step``: c + w k T."""
+    off = air_offset(wind, step, T).reshape(np.shape(disks[0][0]) if disks else (2,))
+    return [(np.asarray(c, float) + off, r) for c, r in disks]

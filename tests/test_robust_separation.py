@@ -312,3 +312,35 @@ def test_a_flown_stress_row_flies_jsbsim_and_counts_the_logged_intervals(monkeyp
     assert row["pair_steps"] == 3  # one pair, the 3 logged intervals: the last is the FDM's
     calm = tool.run_scene((name, spec, "fixed", 4, 3, "calm", {}, "recoverable"))
     assert calm["pair_steps"] == 4  # the kinematic world's last step extrapolated
+
+
+def test_a_planner_unaware_of_the_wind_keeps_the_committed_disks_drifting_with_the_air(three_uav):
+    """three_uav with a 0.5 s bank lag in an 8, -6 m/s wind, planned as if calm: the
+    protocol still works in the air mass (a kept disk drifts with the air), so every UAV
+    that flies its backup stays inside its committed disk there, and no step comes within
+    s (the same lagged scene as above, which flies backups)."""
+    from nbo_casadi.simulation import protocol_states
+
+    world = {
+        "uav.bank_time_constant": 0.5,
+        "seed": 5,
+        "steps": 14,
+        "uav.min_separation": S,
+        "wind.velocity": [8.0, -6.0],
+        "planner.wind_aware": False,
+    }
+    sc = replace(three_uav, **world)
+    result = run(sc)
+    steps = list(result.steps)
+    assert result.metrics["separation_violations"] == 0
+    assert _least_distance(steps) >= S - 1e-6
+    checked = 0
+    for k, (now, after) in enumerate(zip(steps[:-1], steps[1:], strict=True)):
+        reached = protocol_states(sc, np.asarray(after["uavs"], float), k + 1)
+        for d in now["decisions"]:
+            if d.get("blend") == 0.0:
+                cx, cy, r = now["backup_disks"][d["agent"]]
+                gap = float(np.hypot(*(reached[d["agent"], 0:2] - (cx, cy))))
+                assert gap <= r + 1e-6, (k, d["agent"], gap, r)
+                checked += 1
+    assert checked >= 3
