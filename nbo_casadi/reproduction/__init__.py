@@ -15,6 +15,8 @@ The parts, one concept each:
 - :mod:`.figures` -- the trajectory, cumulative-frequency and trade-off figures;
 - :mod:`.network_study` -- the delayed and lost messages study: its cells, statistics,
   figures and summary section;
+- :mod:`.sensing_study` -- the limited range, missed detections and clutter study: its
+  cells, statistics, figures and summary section;
 - :mod:`.cost` -- what a pass costs: its results' run time over every invocation, and the
   estimate of a full-size pass from the measured run times;
 - :mod:`.summary` -- ``summary.json`` and ``summary.md``;
@@ -75,6 +77,16 @@ from .plan import (
     scaled,
     sensitivity_variants,
 )
+from .sensing_study import (
+    SENSING_AXES,
+    SENSING_BASE,
+    SENSING_SCENES,
+    sensing_cells,
+    sensing_figures,
+    sensing_markdown,
+    sensing_results,
+    sensor_overrides,
+)
 from .stats import (
     CellRecords,
     first,
@@ -113,6 +125,14 @@ __all__ = [
     "network_markdown",
     "network_results",
     "policy_cell",
+    "SENSING_AXES",
+    "SENSING_BASE",
+    "SENSING_SCENES",
+    "sensing_cells",
+    "sensing_figures",
+    "sensing_markdown",
+    "sensing_results",
+    "sensor_overrides",
     "BETAS",
     "CENTRAL",
     "COMM",

@@ -37,7 +37,12 @@ comma list of their names; default: all of them):
   whether they meet C, and their error against the fixed-beta front (20 runs per budget);
 - ``fig9``: three_uav at beta 60, 70, 80, 90 against fixed, 50 paired runs each: whether a
   beta uses at most half of fixed's comm for at most 1.1x its error, with paired one-sided
-  95 % bounds.
+  95 % bounds;
+- ``sensing``: a sensor that sees only so far, misses and reports false alarms: max range
+  in {250, 350, 500} m, detection probability in {0.5, 0.7, 0.9} and clutter in {0, 1, 4}
+  false alarms per scan, one at a time about 350 m, 0.9, 0, beside the ideal sensor, for nbo
+  at beta 1 that books Pd and q2 and nbo that does not, greedy and fixed, on two_uav and
+  three_uav (20 paired runs per cell): error, GOSPA, comm, what awareness pays.
 
 Monte Carlo runs go through ``nbo_casadi.montecarlo`` (the engine of ``nbo-mc``): resumable
 results files under ``OUT/<scene>``, one per scenario file, holding the cells of every study
@@ -88,6 +93,7 @@ from .network_study import network_figures, network_results
 from .objective_study import objective_figures, objective_results, objective_target
 from .paper import PAPER, SCENARIOS, STUDIES
 from .plan import cell_records, make_studies, plan_cells, run_counts
+from .sensing_study import sensing_figures, sensing_results
 from .stats import CellRecords, objective_rows, tradeoff_curve
 from .summary import record_wall_time, write_summary_files
 from .trajectories import run_trajectories
@@ -191,6 +197,10 @@ def _results(
     if "budget" in selected:
         budget = budget_results(cell, n["runs_budget"], common.get("steps"))
         figs.update(budget_figures(budget, out, small))
+    sensing = None
+    if "sensing" in selected:
+        sensing = sensing_results(cell, n["runs_sensing"])
+        figs.update(sensing_figures(sensing, out, small))
     results = {
         "claims": claims,
         "targets": targets,
@@ -201,6 +211,7 @@ def _results(
         "objective_fronts": fronts,
         "comm_budget": budget,
         "fig9_window": fig9,
+        "sensing": sensing,
     }
     return results, figs
 

@@ -4,7 +4,8 @@ overrides of each kind of cell (nbo at a beta, greedy, fixed, centralized).
 
 Choices the paper does not state: beta = 1 for Figs 6-9 (the scene of Fig 1); 50 runs for
 Fig 9; 20 runs per trade-off and sensitivity point, per cell of the network study (the
-question the paper leaves open) and per point of the objective study's fronts.
+question the paper leaves open), per point of the objective study's fronts and per cell
+of the sensing study.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ PAPER = {
     "runs_objectives": 20,  # not the paper's: per point of the objective study's fronts
     "runs_budget": 20,  # not the paper's: per budget of the comm-budget study
     "runs_fig9": 50,  # per cell of the Fig 9 window study (as the paper's Fig 9)
+    "runs_sensing": 20,  # not the paper's: per cell of the sensing study
     "H": 6,
 }
 STUDIES = (
@@ -37,6 +39,7 @@ STUDIES = (
     "objectives",
     "budget",
     "fig9",
+    "sensing",
 )
 STUDY_NAMES = {  # scene -> the name of its Monte Carlo study (results in OUT/<scene>)
     "two_uav": "paper_two_uav",

@@ -27,6 +27,7 @@ from .paper import (
     TRADEOFF_BETAS,
     nbo,
 )
+from .sensing_study import SENSING_SCENES, sensing_cells
 from .stats import CellRecords, first
 
 
@@ -154,6 +155,10 @@ def plan_cells(
     if "budget" in selected:
         for scene, over, factor in budget_cells(steps):
             add(scene, over, "runs_budget", factor)
+    if "sensing" in selected:
+        for scene in SENSING_SCENES:
+            for over in sensing_cells():
+                add(scene, over, "runs_sensing")
     if "fig9" in selected:
         for over in fig9_cells():
             add("three_uav", over, "runs_fig9")

@@ -1,7 +1,7 @@
 """The summary of a pass: ``summary.json`` (the dict as it is) and ``summary.md`` (its
 text: configuration, the claims' verdicts, the targets, the two objectives per beta, the
-trade-off curves, the sensitivity table, the network study, the per-cell table, the
-figures, the cost)."""
+trade-off curves, the sensitivity table, the network study, the sensing study, the per-cell
+table, the figures, the cost)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from .figures import SMALL_DPI
 from .network_study import network_markdown
 from .objective_study import objective_markdown
 from .paper import OBJECTIVES, PAPER
+from .sensing_study import sensing_markdown
 
 
 def _fmt(x, digits=2):
@@ -61,6 +62,7 @@ def summary_markdown(summary: dict) -> str:
             ("objectives", "objectives", "objective-front point"),
             ("budget", "budget", "comm budget"),
             ("fig9", "fig9", "Fig 9 window cell"),
+            ("sensing", "sensing", "sensing-study cell"),
         )
         if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
     ]
@@ -205,6 +207,8 @@ def summary_markdown(summary: dict) -> str:
         lines += budget_markdown(summary["comm_budget"], _fmt)
     if summary.get("fig9_window"):
         lines += fig9_markdown(summary["fig9_window"], _fmt)
+    if summary.get("sensing"):
+        lines += sensing_markdown(summary["sensing"], _fmt)
     lines += ["## Per cell", ""]
     for name, rows in summary["cells"].items():
         lines += [f"{name}:", "", "```", format_table(rows), "```", ""]
