@@ -200,6 +200,79 @@ def test_track_swaps_by_hand():
     assert track_swaps([[[0, 1], [1, 0]]]) == 2  # the second agent starts swapped
 
 
+def crossing_tracker(prior_vx):
+    """Two tracks at x = 0 and x = 20 m (position variance 100 m^2, velocity known to 1e-6
+    m^2/s^2 as ``prior_vx``), targets that pass each other at 15 m/s, exact detections."""
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = 1.0
+    Q = 1e-12 * np.eye(4)
+    x0 = np.array([[0.0, 0.0, prior_vx[0], 0.0], [20.0, 0.0, prior_vx[1], 0.0]])
+    P0 = np.repeat(np.diag([100.0, 100.0, 1e-6, 1e-6])[None], 2, 0)
+    tr = Tracker(x0, P0, F, Q, window=3, gate_probability=0.99)
+    tr.advance(0, [])
+    return tr
+
+
+def crossing_steps(tr, steps=2):
+    """Targets from x = 0 and 20 m at +15 and -15 m/s; each step one unlabelled scan of
+    both (rows in target order, R = 0.01 I); the per-step track assignment of the one
+    agent."""
+    from nbo_casadi.metrics import track_assignment
+
+    out = []
+    for k in range(1, steps + 1):
+        truth = np.array([[15.0 * k, 0.0, 15.0, 0.0], [20.0 - 15.0 * k, 0.0, -15.0, 0.0]])
+        R = np.repeat(0.01 * np.eye(2)[None], 2, 0)
+        tr.advance(k, [Observation(k, 0, truth[:, 0:2].copy(), R, np.zeros(2), None, False)])
+        out.append([track_assignment(truth, tr.means)])
+    return out
+
+
+def test_a_tracker_that_thinks_the_targets_still_takes_the_swapped_detections():
+    """Priors at rest: at step 1 the detections are at 15 (target 0) and 5 (target 1); track
+    0 (predicted at 0) is 5 m from target 1's detection and 15 m from its own, so
+    d2 = 25 / 100.01 against 225 / 100.01 (both gated, gamma = 9.21), and GNN's least total
+    pairs each track with the other target: track 0 lands at 5 p / (p + 0.01) = 4.9995 m.
+    Both tracks change target (2 swaps); at step 2 they stay swapped (no more)."""
+    from nbo_casadi.metrics import track_swaps
+
+    tr = crossing_tracker((0.0, 0.0))
+    steps = crossing_steps(tr, 1)
+    assert tr.associations[1][0] == [(0, 1), (1, 0)]
+    p = 100.0 + 1e-6 + 1e-12  # the predicted position variance: P0 + T^2 P_v + Q
+    assert tr.means[0, 0] == pytest.approx(5.0 * p / (p + 0.01), rel=1e-12)
+    assert tr.means[1, 0] == pytest.approx(20.0 - 5.0 * p / (p + 0.01), rel=1e-12)
+    assert steps == [[[1, 0]]] and track_swaps(steps) == 2
+    tr = crossing_tracker((0.0, 0.0))
+    assert track_swaps(crossing_steps(tr, 2)) == 2
+
+
+def test_a_tracker_that_knows_the_velocities_keeps_its_targets_through_the_crossing():
+    """Priors with the true velocities: each track predicts onto its own target's exact
+    detection (d2 = 0), so GNN keeps the identity at both steps: no swap."""
+    from nbo_casadi.metrics import track_swaps
+
+    tr = crossing_tracker((15.0, -15.0))
+    steps = crossing_steps(tr, 2)
+    assert tr.associations[1][0] == tr.associations[2][0] == [(0, 0), (1, 1)]
+    assert tr.means[0, 0] == pytest.approx(30.0, abs=1e-9)
+    assert steps == [[[0, 1]], [[0, 1]]] and track_swaps(steps) == 0
+
+
+def test_the_crossing_scene_is_two_uav_with_crossing_paths_and_a_cluttered_sensor():
+    base = load_scenario(SCENARIOS / "two_uav.yaml")
+    sc = load_scenario(SCENARIOS / "crossing_targets.yaml")
+    assert sc.sensing and sc.clutter_rate > 0  # unlabelled: the tracker associates
+    (a, b) = np.array(sc.target_states)
+    # the nominal paths a + v_a t and b + v_b t meet within the run: where and when
+    t = (b[0] - a[0]) / (a[2] - b[2])
+    assert 0 < t < sc.steps * sc.T
+    np.testing.assert_allclose(a[0:2] + t * a[2:4], b[0:2] + t * b[2:4])
+    assert sc.uav_states == base.uav_states and sc.steps == base.steps
+    r = run(load_scenario(SCENARIOS / "crossing_targets.yaml", {"steps": 3}), policy="greedy")
+    assert "track_swaps" in r.metrics
+
+
 # ----- association -----------------------------------------------------------------------------
 def brute_force_gnn(d2, gamma):
     """Every one-to-one partial map of tracks to gated detections; the least total cost."""
