@@ -121,6 +121,7 @@ def key(path: str, type_: type, default: Any, doc: str, **spec: Any) -> Any:
 POLICIES = ("nbo", "greedy", "fixed", "centralized")
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
+ASSOCIATIONS = ("gnn", "jpda")  # nbo_casadi.tracker: gnn_associate | jpda_fuse
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
 DYNAMICS = ("kinematic", "jsbsim")  # nbo_casadi.simulation.fly
 AIRCRAFT = ("aerosonde",)  # nbo_casadi.flight.fdm.AIRCRAFT
@@ -287,6 +288,13 @@ class Scenario:
         "P_G: the chi-square gate (2 dof) holds a detection of the target with this "
         "probability; used when detections are unlabelled",
         bounds=(0.0, 1.0), open="both", model=True,
+    )  # fmt: skip
+    association: str = key(
+        "tracker.association", str, "gnn",
+        "how an unlabelled scan meets the tracks: gnn (global nearest neighbour, one "
+        "hypothesis) | jpda (joint probabilistic data association, every joint event "
+        "enumerated; docs/model.md, 7a)",
+        choices=ASSOCIATIONS,
     )  # fmt: skip
     q_tilde: float = key(
         "target_motion.process_noise", float, 0.05, "q_tilde [m^2/s^3]",

@@ -46,7 +46,7 @@ from .scenario import Scenario
 from .sensor import detection_probability, footprint_points, measure, measurement_covariance
 from .separation import closest_point
 from .targets import cv_model, target_step
-from .tracker import Observation, Tracker
+from .tracker import JpdaModel, Observation, Tracker
 
 SEPARATION_TOL = 1e-6  # m: a distance this far below min_separation counts as a violation
 
@@ -395,6 +395,16 @@ class RunState:
     detections: list[dict] | None = None
 
 
+def jpda_model(s: Scenario) -> JpdaModel | None:
+    """The sensor model JPDA associates with (``tracker.association: jpda`` and clutter on):
+    Pd as the world's, lambda_c = lambda / (pi R_max^2) the density of the clutter uniform
+    over the footprint; None: GNN."""
+    if s.association != "jpda" or s.clutter_rate == 0:
+        return None
+    density = s.clutter_rate / (np.pi * s.max_range**2)
+    return JpdaModel(s.detection_probability, s.max_range, s.range_falloff, density)
+
+
 def start(
     scenario: Scenario,
     seed: int | None = None,
@@ -435,6 +445,7 @@ def start(
                 Q,
                 window=s.history + 2 + s.delay_steps,
                 gate_probability=s.gate_probability,
+                jpda=jpda_model(s),
             ),
             deque(maxlen=s.history + 1),
             budget=CommBudget.start(s),

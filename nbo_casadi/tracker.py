@@ -23,10 +23,24 @@ is known, by global nearest neighbour within a chi-square gate:
 
 a track left out predicts only. A received observation goes through the same association
 against the receiver's own tracks, and a re-filter (out-of-sequence) associates again.
+
+Or by the joint probabilistic data association filter (JPDAF; Bar-Shalom, Willett and Tian,
+Tracking and Data Fusion, 2011, ch. 6; Fortmann, Bar-Shalom and Scheffe 1983), every joint
+event theta (each track with one gated detection or none, no detection twice) enumerated:
+
+    P(theta) ~ prod_{(m, i) in theta} Pd_m N(z_i; H x_m, S_mi) / lambda_c
+               prod_{m missed in theta} (1 - Pd_m P_G),
+    beta_mi = sum_{theta with (m, i)} P(theta),   beta_m0 = 1 - sum_i beta_mi,
+    x_m+ = sum_i beta_mi x_mi,   P_m+ = sum_i beta_mi (P_mi + (x_mi - x_m+)(x_mi - x_m+)^T),
+
+(x_m0, P_m0) the prediction and (x_mi, P_mi) its Kalman update with z_i; lambda_c the
+clutter's spatial density and Pd_m the detection probability at the track's predicted
+position seen from the sensing UAV.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -34,6 +48,7 @@ import numpy as np
 
 from .backend import matrix
 from .metrics import assignment
+from .sensor import detection_probability
 
 
 @dataclass(frozen=True)
@@ -93,6 +108,98 @@ def gnn_associate(d2: np.ndarray, gamma: float) -> list[tuple[int, int]]:
     return [(m, int(col[m])) for m in range(n_t) if col[m] < n_d and d2[m, col[m]] < gamma]
 
 
+@dataclass(frozen=True)
+class JpdaModel:
+    """What JPDA needs of the sensor: Pd(rho) = pd0 S((R_max - rho) / w) (sensor.py; R_max 0:
+    pd0 everywhere) and the clutter's spatial density lambda_c [1/m^2]."""
+
+    pd0: float
+    max_range: float
+    falloff: float
+    clutter_density: float
+
+    def pd(self, track_xy: np.ndarray, sensor_xy: np.ndarray) -> float:
+        """Pd of a target at ``track_xy`` seen from ``sensor_xy``."""
+        return float(
+            detection_probability(track_xy, sensor_xy, self.pd0, self.max_range, self.falloff)
+        )
+
+
+def gaussian_logpdf2(nu: np.ndarray, S: np.ndarray) -> float:
+    """ln N(nu; 0, S) of a 2-D innovation: -ln(2 pi) - ln(det S) / 2 - nu^T S^-1 nu / 2."""
+    det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+    return float(-np.log(2.0 * np.pi) - 0.5 * np.log(det) - 0.5 * nu @ np.linalg.solve(S, nu))
+
+
+def jpda_weights(
+    log_lik: np.ndarray,
+    d2: np.ndarray,
+    pd: np.ndarray,
+    gamma: float,
+    gate_probability: float,
+    clutter_density: float,
+) -> np.ndarray:
+    """beta[m, 0] (track m missed) and beta[m, 1 + i] (detection i is track m's) from the
+    enumerated joint events (module docstring); ``log_lik[m, i]`` = ln N(z_i; H x_m, S_mi),
+    a pair is a candidate iff d2 <= gamma and Pd_m > 0."""
+    n_t, n_d = d2.shape
+    with np.errstate(divide="ignore"):
+        log_miss = np.log1p(-pd * gate_probability)
+        log_hit = np.log(pd)[:, None] + log_lik - np.log(clutter_density)
+    options = [
+        [-1] + [i for i in range(n_d) if d2[m, i] <= gamma and pd[m] > 0] for m in range(n_t)
+    ]
+    events, logs = [], []
+    for event in itertools.product(*options):
+        used = [i for i in event if i >= 0]
+        if len(used) != len(set(used)):
+            continue
+        events.append(event)
+        logs.append(sum(log_miss[m] if i < 0 else log_hit[m, i] for m, i in enumerate(event)))
+    logs = np.array(logs)
+    w = np.exp(logs - logs.max())
+    w /= w.sum()
+    beta = np.zeros((n_t, n_d + 1))
+    for event, p in zip(events, w, strict=True):
+        for m, i in enumerate(event):
+            beta[m, i + 1] += p
+    return beta
+
+
+def jpda_update(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray, beta: np.ndarray):
+    """One track's mixture of its prediction (weight beta[0]) and its Kalman updates with
+    each z_i (beta[1 + i]), reduced to one Gaussian by its first two moments."""
+    means, covs, weights = [x], [P], [beta[0]]
+    for i in range(len(z)):
+        if beta[1 + i] > 0:
+            xi, Pi = kalman_update(x, P, z[i], R[i])
+            means.append(xi), covs.append(Pi), weights.append(beta[1 + i])
+    w = np.array(weights) / np.sum(weights)
+    mean = np.einsum("k,kj->j", w, np.array(means))
+    d = np.array(means) - mean
+    cov = np.einsum("k,kij->ij", w, np.array(covs)) + np.einsum("k,ki,kj->ij", w, d, d)
+    return mean, 0.5 * (cov + cov.T)
+
+
+def jpda_fuse(x: np.ndarray, P: np.ndarray, obs, model: JpdaModel, gamma: float, pg: float):
+    """Every track of (x, P) (M, 4), (M, 4, 4) updated by JPDA with one unlabelled scan
+    ``obs``; returns (x, P, beta)."""
+    n_t, n_d = len(x), len(obs.z)
+    if n_d == 0:
+        return x, P, np.hstack([np.ones((n_t, 1)), np.zeros((n_t, 0))])
+    d2 = mahalanobis2(x, P, obs.z, obs.R)
+    log_lik = np.array(
+        [
+            [gaussian_logpdf2(obs.z[i] - x[m, 0:2], P[m, 0:2, 0:2] + obs.R[i]) for i in range(n_d)]
+            for m in range(n_t)
+        ]
+    ).reshape(n_t, n_d)
+    pd = np.array([model.pd(x[m, 0:2], obs.position) for m in range(n_t)])
+    beta = jpda_weights(log_lik, d2, pd, gamma, pg, model.clutter_density)
+    out = [jpda_update(x[m], P[m], obs.z, obs.R, beta[m]) for m in range(n_t)]
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out]), beta
+
+
 def innovation_inverse(S):
     """Closed-form inverse of a 2x2 matrix (numbers or CasADi symbols)."""
     det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
@@ -144,10 +251,14 @@ class Tracker:
         Q: np.ndarray,
         window: int,
         gate_probability: float = 0.99,
+        jpda: JpdaModel | None = None,
     ):
+        """``jpda``: associate unlabelled scans by JPDA with this sensor model; None: GNN."""
         self.F, self.Q = F, Q
+        self.gate_probability, self.jpda = gate_probability, jpda
         self.gamma = gate_threshold(gate_probability)
-        # per step: the (target, row) pairs each sensor's scan was fused with (last filter)
+        # per step: the (target, row) pairs each sensor's scan was fused with (last filter);
+        # with JPDA each track's most probable row, if more probable than none
         self.associations: dict[int, dict[int, list[tuple[int, int]]]] = {}
         self._x0, self._P0 = np.array(x0, float), np.array(P0, float)
         self._records: deque[_StepRecord] = deque(maxlen=max(window, 1))
@@ -227,6 +338,11 @@ class Tracker:
             x, P = rec.x_prior.copy(), rec.P_prior.copy()
             used = {}
             for obs in sorted(rec.observations, key=lambda o: o.sensor):
+                if not obs.labelled and self.jpda is not None:
+                    x, P, beta = jpda_fuse(x, P, obs, self.jpda, self.gamma, self.gate_probability)
+                    best = np.argmax(beta, axis=1)
+                    used[obs.sensor] = [(m, int(b) - 1) for m, b in enumerate(best) if b > 0]
+                    continue
                 if obs.labelled:
                     pairs = [(m, i) for i, m in obs.rows_of()]
                 else:

@@ -459,6 +459,180 @@ def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
         )
 
 
+# ----- JPDA ------------------------------------------------------------------------------------
+def brute_force_jpda(lik, d2, pd, gamma, pg, lam):
+    """beta by the definition: every map of tracks to gated detections or none, no detection
+    twice, each weighted prod Pd N / lambda_c (assigned) prod (1 - Pd P_G) (missed)."""
+    n_t, n_d = d2.shape
+    beta, total = np.zeros((n_t, n_d + 1)), 0.0
+    for event in itertools.product(range(-1, n_d), repeat=n_t):
+        used = [i for i in event if i >= 0]
+        if len(used) != len(set(used)) or any(
+            i >= 0 and d2[m, i] > gamma for m, i in enumerate(event)
+        ):
+            continue
+        w = np.prod(
+            [1 - pd[m] * pg if i < 0 else pd[m] * lik[m, i] / lam for m, i in enumerate(event)]
+        )
+        total += w
+        for m, i in enumerate(event):
+            beta[m, i + 1] += w
+    return beta / total
+
+
+def test_jpda_one_track_one_detection_by_hand():
+    from nbo_casadi.tracker import jpda_weights
+
+    pd, pg, lam, lik = 0.9, 0.99, 1e-4, 3e-3
+    beta = jpda_weights(np.log([[lik]]), np.array([[1.0]]), np.array([pd]), 9.21, pg, lam)
+    hit = pd * lik / lam
+    np.testing.assert_allclose(
+        beta, [[(1 - pd * pg) / (hit + 1 - pd * pg), hit / (hit + 1 - pd * pg)]]
+    )
+    # outside the gate, or Pd = 0: missed for sure
+    assert (
+        jpda_weights(np.log([[lik]]), np.array([[10.0]]), np.array([pd]), 9.21, pg, lam)[0, 0] == 1
+    )
+    assert (
+        jpda_weights(np.log([[lik]]), np.array([[1.0]]), np.array([0.0]), 9.21, pg, lam)[0, 0] == 1
+    )
+
+
+@pytest.mark.parametrize("seed", range(100))
+def test_jpda_weights_equal_the_definition_on_small_cases(seed):
+    from nbo_casadi.tracker import jpda_weights
+
+    rng = np.random.default_rng(seed)
+    n_t, n_d = rng.integers(1, 4), rng.integers(0, 5)
+    gamma, pg = gate_threshold(0.99), 0.99
+    d2 = rng.exponential(gamma / 2, (n_t, n_d))
+    lik = np.exp(-d2 / 2) / (2 * np.pi * rng.uniform(5, 50, (n_t, 1)))
+    pd = rng.uniform(0.0, 1.0, n_t)
+    lam = 10 ** rng.uniform(-5, -2)
+    beta = jpda_weights(np.log(lik), d2, pd, gamma, pg, lam)
+    np.testing.assert_allclose(
+        beta, brute_force_jpda(lik, d2, pd, gamma, pg, lam), rtol=1e-12, atol=1e-15
+    )
+    np.testing.assert_allclose(beta.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(beta[:, 1:].sum(axis=0) <= 1 + 1e-12)  # a detection is at most one target's
+
+
+def test_jpda_update_is_the_mixture_reduced_by_its_moments():
+    from nbo_casadi.tracker import jpda_update
+
+    x, P = np.array([0.0, 0.0, 1.0, 0.0]), np.diag([10.0, 20.0, 1.0, 1.0])
+    z, R = np.array([[3.0, 0.0], [0.0, -4.0]]), np.repeat(np.eye(2)[None], 2, 0)
+    beta = np.array([0.2, 0.5, 0.3])
+    mean, cov = jpda_update(x, P, z, R, beta)
+    parts = [(x, P), kalman_update(x, P, z[0], R[0]), kalman_update(x, P, z[1], R[1])]
+    want = sum(b * xi for b, (xi, _) in zip(beta, parts, strict=True))
+    np.testing.assert_allclose(mean, want, rtol=1e-14)
+    spread = sum(
+        b * (Pi + np.outer(xi - want, xi - want)) for b, (xi, Pi) in zip(beta, parts, strict=True)
+    )
+    np.testing.assert_allclose(cov, spread, rtol=1e-13)
+    # a certain detection is its Kalman update
+    one = jpda_update(x, P, z, R, np.array([0.0, 1.0, 0.0]))
+    np.testing.assert_allclose(one[0], parts[1][0], rtol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_against_stone_soup_jpda(seed):
+    """The same scans through Stone Soup's JPDA (PDAHypothesiser with the clutter density,
+    Pd and P_G; PDAUpdater): the same posteriors to 1e-9."""
+    _stone_soup()
+    from stonesoup.dataassociator.probability import JPDA
+    from stonesoup.hypothesiser.probability import PDAHypothesiser
+    from stonesoup.models.measurement.linear import LinearGaussian
+    from stonesoup.models.transition.linear import (
+        CombinedLinearGaussianTransitionModel,
+        ConstantVelocity,
+    )
+    from stonesoup.predictor.kalman import KalmanPredictor
+    from stonesoup.types.detection import Detection
+    from stonesoup.types.state import GaussianState
+    from stonesoup.types.track import Track
+    from stonesoup.updater.probability import PDAUpdater
+
+    from nbo_casadi.tracker import JpdaModel
+
+    rng = np.random.default_rng(200 + seed)
+    T, q, pg, pd, lam = 1.0, 0.05, 0.99, 0.85, 2e-4
+    F, Q = cv_model(T, q)
+    truth = np.array([[0.0, 0.0, 1.0, 0.0], [12.0, 5.0, 0.0, -1.0], [-10.0, 10.0, 0.5, 0.5]])
+    P0 = np.repeat(np.diag([40.0, 40.0, 2.0, 2.0])[None], 3, 0)
+    x0 = truth + rng.normal(0, 2, truth.shape) * [1, 1, 0, 0]
+    tracker = Tracker(
+        x0, P0, F, Q, window=3, gate_probability=pg, jpda=JpdaModel(pd, 0.0, 100.0, lam)
+    )
+    tracker.advance(0, [])
+    scans = [
+        unlabelled_scan(rng, 1, j, truth + [[T * v[2], T * v[3], 0, 0] for v in truth])
+        for j in range(2)
+    ]
+    tracker.advance(1, scans)
+
+    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
+    predictor = KalmanPredictor(transition)
+    updater = PDAUpdater(measurement_model=None, gm_method=True)  # the mixture reduced
+    hypothesiser = PDAHypothesiser(
+        predictor, updater, clutter_spatial_density=lam, prob_detect=pd, prob_gate=pg
+    )
+    jpda = JPDA(hypothesiser)
+    t0 = datetime.datetime(2026, 1, 1)
+    t1 = t0 + datetime.timedelta(seconds=T)
+    tracks = [
+        Track([GaussianState(x0[m][SS_ORDER][:, None], P0[m][np.ix_(SS_ORDER, SS_ORDER)], t0)])
+        for m in range(3)
+    ]
+    for o in scans:  # one scan after the other at the same time, in sensor order
+        dets = [
+            Detection(
+                o.z[i][:, None], timestamp=t1, measurement_model=LinearGaussian(4, [0, 2], o.R[i])
+            )
+            for i in range(len(o.z))
+        ]
+        hyps = jpda.associate(set(tracks), set(dets), t1)
+        for t in tracks:
+            t.append(updater.update(hyps[t]))
+    back = np.argsort(SS_ORDER)
+    for m, t in enumerate(tracks):
+        np.testing.assert_allclose(
+            np.ravel(t.state_vector)[back], tracker.means[m], rtol=0, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.asarray(t.covar)[np.ix_(back, back)], tracker.covariances[m], rtol=0, atol=1e-9
+        )
+    # JPDA spreads a track over its candidates: the posteriors differ from GNN's
+    gnn = Tracker(x0, P0, F, Q, window=3, gate_probability=pg)
+    gnn.advance(0, [])
+    gnn.advance(1, scans)
+    assert not np.allclose(gnn.covariances, tracker.covariances, rtol=0, atol=1e-6)
+
+
+def test_jpda_is_off_by_default_and_needs_clutter():
+    from nbo_casadi.simulation import jpda_model
+
+    assert scene().association == "gnn" and jpda_model(scene()) is None
+    clutter = {"sensor.max_range": 400.0, "sensor.clutter_rate": 2.0}
+    assert jpda_model(scene(**clutter)) is None  # GNN unless asked
+    assert jpda_model(scene(**{"tracker.association": "jpda"})) is None  # labelled: no association
+    m = jpda_model(scene(**clutter, **{"tracker.association": "jpda"}))
+    assert m.clutter_density == pytest.approx(2.0 / (np.pi * 400.0**2))
+    assert m.pd(np.array([0.0, 0.0]), np.array([450.0, 0.0])) == 0.0  # beyond R_max
+    with pytest.raises(ScenarioError, match="tracker.association"):
+        scene(**{"tracker.association": "pda"})
+
+
+def test_a_cluttered_jpda_run_fuses_and_differs_from_gnn():
+    keys = {"sensor.max_range": 600.0, "sensor.clutter_rate": 2.0, "steps": 4}
+    gnn = run(scene(**keys), policy="greedy", seed=3)
+    jpda = run(scene(**keys, **{"tracker.association": "jpda"}), policy="greedy", seed=3)
+    assert gnn.metrics["false_alarms"] == jpda.metrics["false_alarms"] > 0  # the same world
+    assert gnn.metrics["avg_location_error"] != jpda.metrics["avg_location_error"]
+    assert np.isfinite(jpda.metrics["avg_location_error"])
+
+
 # ----- the plan's booking ----------------------------------------------------------------------
 def _one_step_trace(sc, target, covariance):
     """The NLP's trace term of one target after one plan step of UAV 0 flying straight from
