@@ -157,8 +157,8 @@ _METRICS = (
 
 
 def sensing_figures(results: dict, out: Path, small: Path | None) -> dict[str, Path]:
-    """Per scene: error, GOSPA and comm cost (rows) against max range, pd0 and the clutter
-    rate (columns), a line per policy with SEM bars, the ideal sensor dotted."""
+    """Per scene: error (log scale), GOSPA and comm cost (rows) against max range, pd0 and
+    the clutter rate (columns), a line per policy with SEM bars, the ideal sensor dotted."""
     from .figures import _nan0, _plt, save
 
     plt = _plt()
@@ -192,6 +192,9 @@ def sensing_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
             axes[-1, j].set_xticks(SENSING_AXES[key])
         for i, (_, label) in enumerate(_METRICS):
             axes[i, 0].set_ylabel(label)
+        for ax in axes[0]:
+            ax.set_yscale("log")  # a lost track's error is orders above the others'
+
         for ax in axes.flat:
             ax.grid(True, alpha=0.3)
         axes[0, 0].legend(fontsize=8, loc="best")
@@ -199,8 +202,8 @@ def sensing_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
         fig.suptitle(
             f"{scene}: limited range, missed detections, clutter (nbo at beta = "
             f"{results['beta']:g}; base R_max {base[RANGE]:g} m, pd0 {base[PD]:g}, lambda "
-            f"{base[CLUTTER]:g}; {results['runs']} paired runs per point, SEM bars; dotted: "
-            "the ideal sensor)"
+            f"{base[CLUTTER]:g})\n{results['runs']} paired runs per point, SEM bars; dotted: "
+            "the ideal sensor; error on a log scale"
         )
         fig.tight_layout()
         figs[f"sensing_{scene}"] = save(fig, out / f"sensing_{scene}.png", small)
