@@ -87,6 +87,7 @@ def test_footprint_points_fill_the_disk_uniformly():
         ("sensor.range_falloff", 0.0),
         ("sensor.clutter_rate", -1.0),
         ("tracker.gate_probability", 1.0),
+        ("tracker.association", "pda"),
     ],
 )
 def test_a_bad_sensing_value_is_refused_naming_its_key(key, value):
@@ -105,6 +106,9 @@ def test_the_cli_exits_2_on_a_bad_detection_probability(tmp_path, capsys):
     argv = [str(SCENARIOS / "two_uav.yaml"), "--set", "sensor.detection_probability=2"]
     assert solve_main([*argv, "--out", str(tmp_path)]) == 2
     assert "sensor.detection_probability" in capsys.readouterr().err
+    argv = [str(SCENARIOS / "two_uav.yaml"), "--set", "tracker.association=nearest"]
+    assert solve_main([*argv, "--out", str(tmp_path)]) == 2
+    assert "tracker.association" in capsys.readouterr().err
 
 
 # ----- the world -------------------------------------------------------------------------------
