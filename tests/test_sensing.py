@@ -87,6 +87,7 @@ def test_footprint_points_fill_the_disk_uniformly():
         ("sensor.range_falloff", 0.0),
         ("sensor.clutter_rate", -1.0),
         ("tracker.gate_probability", 1.0),
+        ("tracker.association", "pda"),
     ],
 )
 def test_a_bad_sensing_value_is_refused_naming_its_key(key, value):
@@ -105,6 +106,9 @@ def test_the_cli_exits_2_on_a_bad_detection_probability(tmp_path, capsys):
     argv = [str(SCENARIOS / "two_uav.yaml"), "--set", "sensor.detection_probability=2"]
     assert solve_main([*argv, "--out", str(tmp_path)]) == 2
     assert "sensor.detection_probability" in capsys.readouterr().err
+    argv = [str(SCENARIOS / "two_uav.yaml"), "--set", "tracker.association=nearest"]
+    assert solve_main([*argv, "--out", str(tmp_path)]) == 2
+    assert "tracker.association" in capsys.readouterr().err
 
 
 # ----- the world -------------------------------------------------------------------------------
@@ -198,6 +202,79 @@ def test_track_swaps_by_hand():
     steps = [[[0, 1]], [[1, 0]], [[0, 1]], [[0, 1]]]
     assert track_swaps(steps) == 4
     assert track_swaps([[[0, 1], [1, 0]]]) == 2  # the second agent starts swapped
+
+
+def crossing_tracker(prior_vx):
+    """Two tracks at x = 0 and x = 20 m (position variance 100 m^2, velocity known to 1e-6
+    m^2/s^2 as ``prior_vx``), targets that pass each other at 15 m/s, exact detections."""
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = 1.0
+    Q = 1e-12 * np.eye(4)
+    x0 = np.array([[0.0, 0.0, prior_vx[0], 0.0], [20.0, 0.0, prior_vx[1], 0.0]])
+    P0 = np.repeat(np.diag([100.0, 100.0, 1e-6, 1e-6])[None], 2, 0)
+    tr = Tracker(x0, P0, F, Q, window=3, gate_probability=0.99)
+    tr.advance(0, [])
+    return tr
+
+
+def crossing_steps(tr, steps=2):
+    """Targets from x = 0 and 20 m at +15 and -15 m/s; each step one unlabelled scan of
+    both (rows in target order, R = 0.01 I); the per-step track assignment of the one
+    agent."""
+    from nbo_casadi.metrics import track_assignment
+
+    out = []
+    for k in range(1, steps + 1):
+        truth = np.array([[15.0 * k, 0.0, 15.0, 0.0], [20.0 - 15.0 * k, 0.0, -15.0, 0.0]])
+        R = np.repeat(0.01 * np.eye(2)[None], 2, 0)
+        tr.advance(k, [Observation(k, 0, truth[:, 0:2].copy(), R, np.zeros(2), None, False)])
+        out.append([track_assignment(truth, tr.means)])
+    return out
+
+
+def test_a_tracker_that_thinks_the_targets_still_takes_the_swapped_detections():
+    """Priors at rest: at step 1 the detections are at 15 (target 0) and 5 (target 1); track
+    0 (predicted at 0) is 5 m from target 1's detection and 15 m from its own, so
+    d2 = 25 / 100.01 against 225 / 100.01 (both gated, gamma = 9.21), and GNN's least total
+    pairs each track with the other target: track 0 lands at 5 p / (p + 0.01) = 4.9995 m.
+    Both tracks change target (2 swaps); at step 2 they stay swapped (no more)."""
+    from nbo_casadi.metrics import track_swaps
+
+    tr = crossing_tracker((0.0, 0.0))
+    steps = crossing_steps(tr, 1)
+    assert tr.associations[1][0] == [(0, 1), (1, 0)]
+    p = 100.0 + 1e-6 + 1e-12  # the predicted position variance: P0 + T^2 P_v + Q
+    assert tr.means[0, 0] == pytest.approx(5.0 * p / (p + 0.01), rel=1e-12)
+    assert tr.means[1, 0] == pytest.approx(20.0 - 5.0 * p / (p + 0.01), rel=1e-12)
+    assert steps == [[[1, 0]]] and track_swaps(steps) == 2
+    tr = crossing_tracker((0.0, 0.0))
+    assert track_swaps(crossing_steps(tr, 2)) == 2
+
+
+def test_a_tracker_that_knows_the_velocities_keeps_its_targets_through_the_crossing():
+    """Priors with the true velocities: each track predicts onto its own target's exact
+    detection (d2 = 0), so GNN keeps the identity at both steps: no swap."""
+    from nbo_casadi.metrics import track_swaps
+
+    tr = crossing_tracker((15.0, -15.0))
+    steps = crossing_steps(tr, 2)
+    assert tr.associations[1][0] == tr.associations[2][0] == [(0, 0), (1, 1)]
+    assert tr.means[0, 0] == pytest.approx(30.0, abs=1e-9)
+    assert steps == [[[0, 1]], [[0, 1]]] and track_swaps(steps) == 0
+
+
+def test_the_crossing_scene_is_two_uav_with_crossing_paths_and_a_cluttered_sensor():
+    base = load_scenario(SCENARIOS / "two_uav.yaml")
+    sc = load_scenario(SCENARIOS / "crossing_targets.yaml")
+    assert sc.sensing and sc.clutter_rate > 0  # unlabelled: the tracker associates
+    (a, b) = np.array(sc.target_states)
+    # the nominal paths a + v_a t and b + v_b t meet within the run: where and when
+    t = (b[0] - a[0]) / (a[2] - b[2])
+    assert 0 < t < sc.steps * sc.T
+    np.testing.assert_allclose(a[0:2] + t * a[2:4], b[0:2] + t * b[2:4])
+    assert sc.uav_states == base.uav_states and sc.steps == base.steps
+    r = run(load_scenario(SCENARIOS / "crossing_targets.yaml", {"steps": 3}), policy="greedy")
+    assert "track_swaps" in r.metrics
 
 
 # ----- association -----------------------------------------------------------------------------
@@ -384,6 +461,180 @@ def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
         np.testing.assert_allclose(
             np.asarray(t.covar)[np.ix_(back, back)], tracker.covariances[m], rtol=0, atol=1e-9
         )
+
+
+# ----- JPDA ------------------------------------------------------------------------------------
+def brute_force_jpda(lik, d2, pd, gamma, pg, lam):
+    """beta by the definition: every map of tracks to gated detections or none, no detection
+    twice, each weighted prod Pd N / lambda_c (assigned) prod (1 - Pd P_G) (missed)."""
+    n_t, n_d = d2.shape
+    beta, total = np.zeros((n_t, n_d + 1)), 0.0
+    for event in itertools.product(range(-1, n_d), repeat=n_t):
+        used = [i for i in event if i >= 0]
+        if len(used) != len(set(used)) or any(
+            i >= 0 and d2[m, i] > gamma for m, i in enumerate(event)
+        ):
+            continue
+        w = np.prod(
+            [1 - pd[m] * pg if i < 0 else pd[m] * lik[m, i] / lam for m, i in enumerate(event)]
+        )
+        total += w
+        for m, i in enumerate(event):
+            beta[m, i + 1] += w
+    return beta / total
+
+
+def test_jpda_one_track_one_detection_by_hand():
+    from nbo_casadi.tracker import jpda_weights
+
+    pd, pg, lam, lik = 0.9, 0.99, 1e-4, 3e-3
+    beta = jpda_weights(np.log([[lik]]), np.array([[1.0]]), np.array([pd]), 9.21, pg, lam)
+    hit = pd * lik / lam
+    np.testing.assert_allclose(
+        beta, [[(1 - pd * pg) / (hit + 1 - pd * pg), hit / (hit + 1 - pd * pg)]]
+    )
+    # outside the gate, or Pd = 0: missed for sure
+    assert (
+        jpda_weights(np.log([[lik]]), np.array([[10.0]]), np.array([pd]), 9.21, pg, lam)[0, 0] == 1
+    )
+    assert (
+        jpda_weights(np.log([[lik]]), np.array([[1.0]]), np.array([0.0]), 9.21, pg, lam)[0, 0] == 1
+    )
+
+
+@pytest.mark.parametrize("seed", range(100))
+def test_jpda_weights_equal_the_definition_on_small_cases(seed):
+    from nbo_casadi.tracker import jpda_weights
+
+    rng = np.random.default_rng(seed)
+    n_t, n_d = rng.integers(1, 4), rng.integers(0, 5)
+    gamma, pg = gate_threshold(0.99), 0.99
+    d2 = rng.exponential(gamma / 2, (n_t, n_d))
+    lik = np.exp(-d2 / 2) / (2 * np.pi * rng.uniform(5, 50, (n_t, 1)))
+    pd = rng.uniform(0.0, 1.0, n_t)
+    lam = 10 ** rng.uniform(-5, -2)
+    beta = jpda_weights(np.log(lik), d2, pd, gamma, pg, lam)
+    np.testing.assert_allclose(
+        beta, brute_force_jpda(lik, d2, pd, gamma, pg, lam), rtol=1e-12, atol=1e-15
+    )
+    np.testing.assert_allclose(beta.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(beta[:, 1:].sum(axis=0) <= 1 + 1e-12)  # a detection is at most one target's
+
+
+def test_jpda_update_is_the_mixture_reduced_by_its_moments():
+    from nbo_casadi.tracker import jpda_update
+
+    x, P = np.array([0.0, 0.0, 1.0, 0.0]), np.diag([10.0, 20.0, 1.0, 1.0])
+    z, R = np.array([[3.0, 0.0], [0.0, -4.0]]), np.repeat(np.eye(2)[None], 2, 0)
+    beta = np.array([0.2, 0.5, 0.3])
+    mean, cov = jpda_update(x, P, z, R, beta)
+    parts = [(x, P), kalman_update(x, P, z[0], R[0]), kalman_update(x, P, z[1], R[1])]
+    want = sum(b * xi for b, (xi, _) in zip(beta, parts, strict=True))
+    np.testing.assert_allclose(mean, want, rtol=1e-14)
+    spread = sum(
+        b * (Pi + np.outer(xi - want, xi - want)) for b, (xi, Pi) in zip(beta, parts, strict=True)
+    )
+    np.testing.assert_allclose(cov, spread, rtol=1e-13)
+    # a certain detection is its Kalman update
+    one = jpda_update(x, P, z, R, np.array([0.0, 1.0, 0.0]))
+    np.testing.assert_allclose(one[0], parts[1][0], rtol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_against_stone_soup_jpda(seed):
+    """The same scans through Stone Soup's JPDA (PDAHypothesiser with the clutter density,
+    Pd and P_G; PDAUpdater): the same posteriors to 1e-9."""
+    _stone_soup()
+    from stonesoup.dataassociator.probability import JPDA
+    from stonesoup.hypothesiser.probability import PDAHypothesiser
+    from stonesoup.models.measurement.linear import LinearGaussian
+    from stonesoup.models.transition.linear import (
+        CombinedLinearGaussianTransitionModel,
+        ConstantVelocity,
+    )
+    from stonesoup.predictor.kalman import KalmanPredictor
+    from stonesoup.types.detection import Detection
+    from stonesoup.types.state import GaussianState
+    from stonesoup.types.track import Track
+    from stonesoup.updater.probability import PDAUpdater
+
+    from nbo_casadi.tracker import JpdaModel
+
+    rng = np.random.default_rng(200 + seed)
+    T, q, pg, pd, lam = 1.0, 0.05, 0.99, 0.85, 2e-4
+    F, Q = cv_model(T, q)
+    truth = np.array([[0.0, 0.0, 1.0, 0.0], [12.0, 5.0, 0.0, -1.0], [-10.0, 10.0, 0.5, 0.5]])
+    P0 = np.repeat(np.diag([40.0, 40.0, 2.0, 2.0])[None], 3, 0)
+    x0 = truth + rng.normal(0, 2, truth.shape) * [1, 1, 0, 0]
+    tracker = Tracker(
+        x0, P0, F, Q, window=3, gate_probability=pg, jpda=JpdaModel(pd, 0.0, 100.0, lam)
+    )
+    tracker.advance(0, [])
+    scans = [
+        unlabelled_scan(rng, 1, j, truth + [[T * v[2], T * v[3], 0, 0] for v in truth])
+        for j in range(2)
+    ]
+    tracker.advance(1, scans)
+
+    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
+    predictor = KalmanPredictor(transition)
+    updater = PDAUpdater(measurement_model=None, gm_method=True)  # the mixture reduced
+    hypothesiser = PDAHypothesiser(
+        predictor, updater, clutter_spatial_density=lam, prob_detect=pd, prob_gate=pg
+    )
+    jpda = JPDA(hypothesiser)
+    t0 = datetime.datetime(2026, 1, 1)
+    t1 = t0 + datetime.timedelta(seconds=T)
+    tracks = [
+        Track([GaussianState(x0[m][SS_ORDER][:, None], P0[m][np.ix_(SS_ORDER, SS_ORDER)], t0)])
+        for m in range(3)
+    ]
+    for o in scans:  # one scan after the other at the same time, in sensor order
+        dets = [
+            Detection(
+                o.z[i][:, None], timestamp=t1, measurement_model=LinearGaussian(4, [0, 2], o.R[i])
+            )
+            for i in range(len(o.z))
+        ]
+        hyps = jpda.associate(set(tracks), set(dets), t1)
+        for t in tracks:
+            t.append(updater.update(hyps[t]))
+    back = np.argsort(SS_ORDER)
+    for m, t in enumerate(tracks):
+        np.testing.assert_allclose(
+            np.ravel(t.state_vector)[back], tracker.means[m], rtol=0, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.asarray(t.covar)[np.ix_(back, back)], tracker.covariances[m], rtol=0, atol=1e-9
+        )
+    # JPDA spreads a track over its candidates: the posteriors differ from GNN's
+    gnn = Tracker(x0, P0, F, Q, window=3, gate_probability=pg)
+    gnn.advance(0, [])
+    gnn.advance(1, scans)
+    assert not np.allclose(gnn.covariances, tracker.covariances, rtol=0, atol=1e-6)
+
+
+def test_jpda_is_off_by_default_and_needs_clutter():
+    from nbo_casadi.simulation import jpda_model
+
+    assert scene().association == "gnn" and jpda_model(scene()) is None
+    clutter = {"sensor.max_range": 400.0, "sensor.clutter_rate": 2.0}
+    assert jpda_model(scene(**clutter)) is None  # GNN unless asked
+    assert jpda_model(scene(**{"tracker.association": "jpda"})) is None  # labelled: no association
+    m = jpda_model(scene(**clutter, **{"tracker.association": "jpda"}))
+    assert m.clutter_density == pytest.approx(2.0 / (np.pi * 400.0**2))
+    assert m.pd(np.array([0.0, 0.0]), np.array([450.0, 0.0])) == 0.0  # beyond R_max
+    with pytest.raises(ScenarioError, match="tracker.association"):
+        scene(**{"tracker.association": "pda"})
+
+
+def test_a_cluttered_jpda_run_fuses_and_differs_from_gnn():
+    keys = {"sensor.max_range": 600.0, "sensor.clutter_rate": 2.0, "steps": 4}
+    gnn = run(scene(**keys), policy="greedy", seed=3)
+    jpda = run(scene(**keys, **{"tracker.association": "jpda"}), policy="greedy", seed=3)
+    assert gnn.metrics["false_alarms"] == jpda.metrics["false_alarms"] > 0  # the same world
+    assert gnn.metrics["avg_location_error"] != jpda.metrics["avg_location_error"]
+    assert np.isfinite(jpda.metrics["avg_location_error"])
 
 
 # ----- the plan's booking ----------------------------------------------------------------------
