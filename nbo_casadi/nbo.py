@@ -128,6 +128,11 @@ class ProblemStructure:
     n_obstacles
         K, other UAVs the plan keeps clear of without planning them (greedy: N - 1), by
         their committed backup disks; only with a minimum separation.
+    shared_plans
+        The shared-plan frame (``planner.coordination: shared``, docs/model.md, 9a): UAV 0,
+        the planning agent, is the only planned UAV (its controls and states the decision)
+        and the only booked sensor; UAVs 1..N-1 fly their broadcast plans, whose states at
+        nodes 1..H are the parameter ``plans``. Implies ``own_sensor_only``.
     """
 
     n_uavs: int
@@ -143,10 +148,22 @@ class ProblemStructure:
     # other UAVs the plan keeps s away from without planning them (greedy: K = N - 1): their
     # committed backup disks; only with a min_separation > 0
     n_obstacles: int = 0
+    # True: only UAV 0 is planned; the others' planned states are parameters (``plans``)
+    shared_plans: bool = False
 
     @property
     def n_pairs(self) -> int:
         return self.n_uavs * (self.n_uavs - 1) // 2
+
+    def __post_init__(self):
+        if self.shared_plans and not self.own_sensor_only:
+            raise ValueError("the shared-plan frame books the agent's own sensor only")
+
+    @property
+    def n_planned(self) -> int:
+        """The UAVs whose controls and states are decision variables: 1 in the shared-plan
+        frame, else all N."""
+        return 1 if self.shared_plans else self.n_uavs
 
 
 @dataclass(frozen=True)
@@ -168,6 +185,9 @@ class PlanInputs:
     # the share of a message's update the plan books (Scenario.booked_share: 1 - p when the
     # planner knows the loss probability p); a parameter of NLPs built for a lossy network
     booked_share: float = 1.0
+    # the shared-plan frame (ProblemStructure.shared_plans): the other UAVs' planned states
+    # at nodes 1..H, (N - 1, H, 4), in the frame's order (UAV 1 first)
+    other_plans: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -314,43 +334,51 @@ class NBOProblem:
 
     # ----- decision-vector helpers -------------------------------------------------------
     def controls(self, x: np.ndarray) -> np.ndarray:
-        """(N, H, 2) controls from a decision vector."""
+        """(N, H, 2) controls of the planned UAVs from a decision vector (N = 1 in the
+        shared-plan frame)."""
         s = self.structure
         return np.stack(
             [
                 np.asarray(x[slice(*self.x_groups[f"controls[{j}]"])]).reshape(
                     s.horizon, CONTROL_SIZE
                 )
-                for j in range(s.n_uavs)
+                for j in range(s.n_planned)
             ]
         )
 
     def states(self, x: np.ndarray) -> np.ndarray:
-        """(N, H, 4) shooting states (nodes 1..H) from a decision vector."""
+        """(N, H, 4) shooting states (nodes 1..H) of the planned UAVs from a decision vector
+        (N = 1 in the shared-plan frame)."""
         s = self.structure
         return np.stack(
             [
                 np.asarray(x[slice(*self.x_groups[f"states[{j}]"])]).reshape(s.horizon, STATE_SIZE)
-                for j in range(s.n_uavs)
+                for j in range(s.n_planned)
             ]
         )
 
     def pack_x(self, controls: np.ndarray, states: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`controls` / :meth:`states`."""
         x = np.zeros(self.n_x)
-        for j in range(self.structure.n_uavs):
+        for j in range(self.structure.n_planned):
             x[slice(*self.x_groups[f"controls[{j}]"])] = np.ravel(controls[j])
             x[slice(*self.x_groups[f"states[{j}]"])] = np.ravel(states[j])
         return x
 
     def positions(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(H+1, N, 2) UAV positions at plan nodes 0..H: node 0 from s0 in p, nodes 1..H
-        from the shooting states in x (read off the layout; :attr:`node_positions` is the
-        same as a CasADi function of (x, p))."""
+        from the shooting states in x, and the other UAVs' from ``plans`` in p in the
+        shared-plan frame (read off the layout; :attr:`node_positions` is the same as a
+        CasADi function of (x, p))."""
         s = self.structure
         a, b = self.p_groups["s0"]
         s0 = np.asarray(p[a:b], float).reshape(s.n_uavs, STATE_SIZE)
-        return np.concatenate([s0[None, :, :2], self.states(x)[:, :, :2].transpose(1, 0, 2)])
+        planned = self.states(x)[:, :, :2]
+        if "plans" in self.p_groups:
+            a, b = self.p_groups["plans"]
+            others = np.asarray(p[a:b], float).reshape(s.n_uavs - 1, s.horizon, STATE_SIZE)
+            planned = np.concatenate([planned, others[:, :, :2]])
+        return np.concatenate([s0[None, :, :2], planned.transpose(1, 0, 2)])
 
     # ----- parameters --------------------------------------------------------------------
     def pack_params(self, inputs: PlanInputs, comm: CommParams) -> np.ndarray:
@@ -394,9 +422,14 @@ class NBOProblem:
             if inputs.obstacle_sides is None
             else np.asarray(inputs.obstacle_sides, float),
             "keep": np.array([inputs.booked_share]),
+            "plans": None
+            if inputs.other_plans is None
+            else np.asarray(inputs.other_plans, float).reshape(-1, STATE_SIZE).T,
         }
         p = np.zeros(self.n_p)
         for name, (a, b) in self.p_groups.items():
+            if name == "plans" and values[name] is None:
+                raise ValueError("a shared-plan problem needs PlanInputs.other_plans")
             if name in values:
                 p[a:b] = np.ravel(values[name], order="F")
         return p
@@ -512,11 +545,13 @@ class NBOProblem:
 
     # ----- initial guesses ---------------------------------------------------------------
     def rollout(self, uav_states: np.ndarray, controls: np.ndarray) -> np.ndarray:
-        """Decision vector whose states follow ``controls`` from ``uav_states`` (clipped law)."""
+        """Decision vector whose states follow ``controls`` from ``uav_states`` (clipped law);
+        the planned UAVs' (the first of ``uav_states`` in the shared-plan frame)."""
         sc = self.scenario
+        n = self.structure.n_planned
         controls = np.clip(controls, [-sc.f_max, -sc.phi_max], [sc.f_max, sc.phi_max])
-        states = np.zeros((self.structure.n_uavs, self.structure.horizon, STATE_SIZE))
-        for j, s in enumerate(np.asarray(uav_states, float)):
+        states = np.zeros((n, self.structure.horizon, STATE_SIZE))
+        for j, s in enumerate(np.asarray(uav_states, float)[:n]):
             for k in range(self.structure.horizon):
                 s = uav_step_clipped(s, controls[j, k], sc.T, sc.g, sc.v_min, sc.v_max)
                 states[j, k] = s
@@ -527,7 +562,7 @@ class NBOProblem:
         flight when there is none."""
         s = self.structure
         if previous is None:
-            controls = np.zeros((s.n_uavs, s.horizon, CONTROL_SIZE))
+            controls = np.zeros((s.n_planned, s.horizon, CONTROL_SIZE))
         else:
             old = self.controls(previous)
             controls = np.concatenate([old[:, 1:], old[:, -1:]], axis=1)
@@ -558,6 +593,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     one_solver_thread()
     sc, st = scenario, structure
     N, M, H, L = st.n_uavs, st.n_targets, st.horizon, st.history
+    n_planned = st.n_planned
     F, Q = cv_model(sc.T, sc.q_tilde)
 
     def R(target_xy, uav_xy):
@@ -582,10 +618,10 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         return information_reduction(pd, sc.gate_probability, n)
 
     # decision variables, grouped per UAV
-    U = [ca.SX.sym(f"u{j}", CONTROL_SIZE, H) for j in range(N)]
-    X = [ca.SX.sym(f"s{j}", STATE_SIZE, H) for j in range(N)]
-    x_parts = [(f"controls[{j}]", U[j]) for j in range(N)] + [
-        (f"states[{j}]", X[j]) for j in range(N)
+    U = [ca.SX.sym(f"u{j}", CONTROL_SIZE, H) for j in range(n_planned)]
+    X = [ca.SX.sym(f"s{j}", STATE_SIZE, H) for j in range(n_planned)]
+    x_parts = [(f"controls[{j}]", U[j]) for j in range(n_planned)] + [
+        (f"states[{j}]", X[j]) for j in range(n_planned)
     ]
     # parameters
     P = {
@@ -600,6 +636,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "no_path": ca.SX.sym("no_path", H),
         "beta": ca.SX.sym("beta"),
     }
+    if st.shared_plans and N > 1:  # the others' broadcast plans: states at nodes 1..H
+        P["plans"] = ca.SX.sym("plans", STATE_SIZE, (N - 1) * H)
     if sc.min_separation > 0:
         P["sides"] = ca.SX.sym("sides", N)
         if st.n_obstacles:
@@ -607,7 +645,11 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             P["obstacle_sides"] = ca.SX.sym("obstacle_sides", st.n_obstacles)
 
     def state(j, n):  # UAV j at plan node n >= 0
-        return P["s0"][:, j] if n == 0 else X[j][:, n - 1]
+        if n == 0:
+            return P["s0"][:, j]
+        if j >= n_planned:  # shared-plan frame: another UAV's broadcast plan
+            return P["plans"][:, (j - 1) * H + n - 1]
+        return X[j][:, n - 1]
 
     def pos(j, n):  # UAV j position at node n; n < 0 is known history
         return P["hist_pos"][:, (L + n) * N + j] if n < 0 else state(j, n)[0:2]
@@ -615,7 +657,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     # multiple-shooting defects: X_j[:, k] = f(state(j, k), U_j[:, k])
     defects = [
         X[j][:, k] - uav_step(state(j, k), U[j][:, k], sc.T, sc.g)
-        for j in range(N)
+        for j in range(n_planned)
         for k in range(H)
     ]
 
@@ -710,7 +752,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         for n, (a, b) in enumerate(pairs):
             d2 = ca.sumsqr(pos(a, k) - pos(b, k))
             length += P["link_use"][n, k] * link_length(d2)
-            if k >= 1:
+            if k >= 1 and min(a, b) < n_planned:  # a link of two fixed plans is no row
                 links.append(P["link_use"][n, k] * (d2 / sc.comm_range**2 - 1.0))
         comm[0, k] = P["beta"] * sc.alpha * (length + P["no_path"][k] * sc.no_path_cost)
 
@@ -743,7 +785,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         + ([("separation_slack", sep.slack)] if sep.slack.numel() else [])
     )
     p_groups = groups(P.items())
-    n_dyn, n_links = STATE_SIZE * N * H, len(links)
+    n_dyn, n_links = STATE_SIZE * n_planned * H, len(links)
     g_groups = {"dynamics": (0, n_dyn), "link_length": (n_dyn, n_dyn + n_links)}
     if lifted:
         g_groups["lifted"] = (n_dyn + n_links, g.numel() - sep.rows.numel())
@@ -752,7 +794,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     n_all = x.numel() + z.numel() + sep.slack.numel()
     lbx, ubx = np.full(n_all, -np.inf), np.full(n_all, np.inf)
-    for j in range(N):
+    for j in range(n_planned):
         a, b = x_groups[f"controls[{j}]"]
         lbx[a:b] = np.tile([-sc.f_max, -sc.phi_max], H)
         ubx[a:b] = np.tile([sc.f_max, sc.phi_max], H)
@@ -839,8 +881,8 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
     and solve faster nested)."""
     choice = scenario.solver_formulation
-    if choice == "auto":
-        return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
+    if choice == "auto":  # (the shared-plan frame plans one UAV: M pairs)
+        return structure.n_planned * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"
 
 

@@ -5,7 +5,9 @@ the UAV states of everyone, its own memory) and nothing else, and returns a
 :class:`Decision` for its own UAV only. Policies are chosen by name from :data:`PLANNERS`.
 
 - ``nbo``: the Dec-POMDP NBO plan (docs/model.md, 9): joint kinematic
-  controls of all UAVs and the agent's own comm sequence.
+  controls of all UAVs and the agent's own comm sequence; with ``planner.coordination:
+  shared`` (docs/model.md, 9a) the agent's own controls and comm only, against the other
+  UAVs' broadcast plans (:attr:`AgentView.plans`) shifted one step.
 - ``greedy``: no communication; each UAV plans only its own controls (an N = 1 problem over
   its own UAV, blind to the other UAVs' motion except, with a minimum separation, their
   committed backup disks, which it keeps clear of).
@@ -33,8 +35,8 @@ from dataclasses import replace as dc_replace
 
 import numpy as np
 
-from .backup import propose
-from .kinematics import level_flight
+from .backup import backup_bank, propose
+from .kinematics import STATE_SIZE, level_flight, uav_step_clipped
 from .nbo import CommParams, CommSequence, NBOProblem, PlanInputs, ProblemStructure, build_problem
 from .scenario import POLICIES, Scenario
 from .search import SEARCHES, Plan, solve_sequences
@@ -63,6 +65,19 @@ class AgentView:
     backup_disks: list | None = None
     # every UAV's (flown bank, speed reference) with autopilot lags (the same broadcast)
     autopilot: tuple | None = None
+    # with planner.coordination shared: every UAV's last broadcast plan (BroadcastPlan, made
+    # at step - 1), None for a UAV that has none (the start, or its solve failed)
+    plans: tuple | None = None
+
+
+@dataclass(frozen=True)
+class BroadcastPlan:
+    """What a shared-plan agent broadcasts beside its proposal (docs/model.md, 9a): its
+    planned controls and the states they lead to, in its planner's axes."""
+
+    step: int  # the step it was made at
+    controls: np.ndarray  # (H, 2) planned controls of steps step .. step + H - 1
+    states: np.ndarray  # (H, 4) planned states at nodes 1..H (steps step + 1 .. step + H)
 
 
 @dataclass
@@ -83,6 +98,8 @@ class Decision:
     blend: float | None = None
     # the agent's own UAV's planned positions at nodes 1..H (H, 2), None without a plan
     planned_path: np.ndarray | None = None
+    # with planner.coordination shared: the plan it broadcasts (None when its solve failed)
+    broadcast: BroadcastPlan | None = None
 
 
 @dataclass(frozen=True)
@@ -160,7 +177,10 @@ def decide(
 
 
 def nbo_planner(scenario: Scenario) -> Planner:
-    """Dec-POMDP NBO: each agent plans all UAVs' kinematics and its own communication."""
+    """Dec-POMDP NBO: each agent plans all UAVs' kinematics and its own communication (with
+    ``planner.coordination: shared``, :func:`shared_planner`)."""
+    if scenario.coordination == "shared":
+        return shared_planner(scenario)
     problem = build_problem(scenario, _structure(scenario))
     search = SEARCHES[scenario.search]
     if scenario.search == "fast":
@@ -173,6 +193,81 @@ def nbo_planner(scenario: Scenario) -> Planner:
         x_guess = problem.initial_guess(view.uav_states, view.previous_plan)
         result = search(problem, inputs, view.agent, view.step, x_guess)  # ... and messages
         return decide(problem, view, view.agent, result, x_guess)
+
+    return Planner("nbo", plan)
+
+
+def shifted_plans(view: AgentView, scenario: Scenario) -> np.ndarray:
+    """(N, H, 4) every UAV's plan as a shared-plan agent assumes it at ``view.step``
+    (docs/model.md, 9a): its broadcast controls shifted one step, the last one repeated for
+    the new last step, flown (clipped law) from its current state; a UAV without a plan
+    flies its backup circle, (0, sigma_j phi_b) (sigma_j its committed side, +1 where none
+    is committed)."""
+    sc = scenario
+    N, H = len(view.uav_states), sc.horizon
+    plans = view.plans if view.plans is not None else (None,) * N
+    sides = np.ones(N) if view.backup_sides is None else np.asarray(view.backup_sides, float)
+    out = np.zeros((N, H, STATE_SIZE))
+    for j, plan in enumerate(plans):
+        if plan is None:
+            controls = np.tile([0.0, sides[j] * backup_bank(sc)], (H, 1))
+        else:
+            shift = view.step - plan.step  # 1 when it was made at the step before
+            old = np.asarray(plan.controls, float)
+            controls = np.concatenate([old[shift:], np.repeat(old[-1:], min(shift, H), 0)])
+        s = np.asarray(view.uav_states[j], float)
+        for k in range(H):
+            s = uav_step_clipped(s, controls[k], sc.T, sc.g, sc.v_min, sc.v_max)
+            out[j, k] = s
+    return out
+
+
+def shared_planner(scenario: Scenario) -> Planner:
+    """Shared-plan NBO (docs/model.md, 9a): each agent plans its own H controls and its own
+    comm sequence against the other UAVs' broadcast plans, shifted one step
+    (:func:`shifted_plans`), which enter its NLP as parameters: the NLP has one UAV's
+    controls whatever N is (:attr:`~nbo_casadi.nbo.ProblemStructure.shared_plans`). The plan
+    is made in the agent frame (the agent is UAV 0, the others follow in order), and
+    broadcast with the decision (:attr:`Decision.broadcast`)."""
+    structure = dc_replace(_structure(scenario), own_sensor_only=True, shared_plans=True)
+    problem = build_problem(scenario, structure)
+    search = SEARCHES[scenario.search]
+    if scenario.search == "fast":
+        search = functools.partial(search, max_solves=scenario.max_solves)
+
+    def plan(view: AgentView) -> Decision:
+        N = len(view.uav_states)
+        perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
+        beta = scenario.beta if view.beta is None else view.beta
+        sense = np.zeros(N)
+        sense[0] = 1.0
+        inputs = PlanInputs(
+            view.uav_states[perm],
+            view.track_means,
+            view.track_covs,
+            view.uav_history[:, perm],
+            view.track_history,
+            sense,
+            beta,
+            backup_sides=None if view.backup_sides is None else view.backup_sides[perm],
+            booked_share=scenario.booked_share,
+            other_plans=shifted_plans(view, scenario)[perm[1:]],
+        )
+        x_guess = problem.initial_guess(inputs.uav_states, view.previous_plan)
+        result = search(problem, inputs, 0, view.step, x_guess)
+
+        def world(sequence: CommSequence) -> CommSequence:
+            return tuple(None if d is None else (int(perm[d[0]]), d[1]) for d in sequence)
+
+        if result.sequence is not None:
+            result.sequence = world(result.sequence)
+        result.candidates = [(world(seq), cost) for seq, cost in result.candidates]
+        decision = decide(problem, view, 0, result, x_guess)
+        if result.success:
+            decision.broadcast = BroadcastPlan(
+                view.step, problem.controls(result.x)[0], problem.states(result.x)[0]
+            )
+        return decision
 
     return Planner("nbo", plan)
 

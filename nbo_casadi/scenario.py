@@ -121,6 +121,7 @@ def key(path: str, type_: type, default: Any, doc: str, **spec: Any) -> Any:
 POLICIES = ("nbo", "greedy", "fixed", "centralized")
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
+COORDINATIONS = ("joint", "shared")  # nbo_casadi.policies: what an nbo agent plans
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
 DYNAMICS = ("kinematic", "jsbsim")  # nbo_casadi.simulation.fly
 AIRCRAFT = ("aerosonde",)  # nbo_casadi.flight.fdm.AIRCRAFT
@@ -167,6 +168,12 @@ class Scenario:
     max_solves: int = key(
         "planner.max_solves", int, 2, "NLPs the fast search solves per decision at most",
         bounds=(1, 1000),
+    )  # fmt: skip
+    coordination: str = key(
+        "planner.coordination", str, "joint",
+        "what an nbo agent plans: joint (every UAV's controls), shared (its own, against the "
+        "others' broadcast plans)",
+        choices=COORDINATIONS, model=True,
     )  # fmt: skip
     ectg: str = key(
         "planner.ectg", str, "team",
@@ -642,7 +649,17 @@ def problem_size(
     }
 
 
-def _check_size(source: str, policy: str, search: str, N: int, M: int, H: int, L: int, form):
+def _check_size(
+    source: str,
+    policy: str,
+    search: str,
+    N: int,
+    M: int,
+    H: int,
+    L: int,
+    form,
+    coordination: str = "joint",
+):
     """Refuse a problem whose candidate count or NLP would not fit (module docstring)."""
     if policy == "nbo" and search == "exhaustive":
         count = exhaustive_candidates(N, H, L)
@@ -655,7 +672,10 @@ def _check_size(source: str, policy: str, search: str, N: int, M: int, H: int, L
                 f"NLPs per decision (cap {MAX_EXHAUSTIVE_CANDIDATES:.0e}): use "
                 "planner.search: fast, or a smaller H or L",
             )
-    n_uavs = 1 if policy == "greedy" else N  # a greedy agent plans its own UAV only
+    # a greedy agent plans its own UAV only, and so does a shared-plan one (the others' plans
+    # are parameters; its sensor alone is booked)
+    own_only = policy == "greedy" or (policy == "nbo" and coordination == "shared")
+    n_uavs = 1 if own_only else N
     size = problem_size(n_uavs, M, H, L, form)
     if size["memory_bytes"] > MAX_NLP_BYTES:
         gib = 1024**3
@@ -772,6 +792,7 @@ def parse_scenario(
         resolved["planner.horizon"],
         resolved["planner.history"],
         resolved["solver.formulation"],
+        resolved["planner.coordination"],
     )
 
     raw: dict[str, Any] = {}
@@ -848,6 +869,7 @@ def replace(scenario: Scenario, **overrides: Any) -> Scenario:
 
 
 __all__ = [
+    "COORDINATIONS",
     "ECTG_MODES",
     "KEYS",
     "MAX_EXHAUSTIVE_CANDIDATES",

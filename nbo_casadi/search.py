@@ -114,13 +114,13 @@ SEPARATION_TOL = 1e-6  # m: a plan this far short of its separation rows counts 
 
 
 def backup_start(problem: NBOProblem, inputs: PlanInputs) -> np.ndarray:
-    """The plan in which every UAV flies its backup circle: f = 0, phi = sigma_j phi_b
+    """The plan in which every planned UAV flies its backup circle: f = 0, phi = sigma_j phi_b
     (sigma_j its committed side, +1 where none is committed; phi_b the backup's bank,
     :func:`nbo_casadi.backup.backup_bank`), rolled out from the current states."""
     st, sc = problem.structure, problem.scenario
     sides = np.ones(st.n_uavs) if inputs.backup_sides is None else inputs.backup_sides
-    controls = np.zeros((st.n_uavs, st.horizon, 2))
-    controls[:, :, 1] = np.asarray(sides, float)[:, None] * backup_bank(sc)
+    controls = np.zeros((st.n_planned, st.horizon, 2))
+    controls[:, :, 1] = np.asarray(sides, float)[: st.n_planned, None] * backup_bank(sc)
     return problem.rollout(inputs.uav_states, controls)
 
 

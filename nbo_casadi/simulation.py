@@ -15,7 +15,8 @@ Agents share nothing but messages: each :class:`Agent` owns its tracker, its obs
 and its planner memory; the only way tracking data crosses agents is :func:`deliver`. What
 every agent knows of every UAV is in :class:`World`: the states and, with a minimum
 separation, the committed backup sides and this step's proposals (the free safety
-broadcast). A wind-aware planner reads its view in the air mass of the mean wind
+broadcast), and with ``planner.coordination: shared`` every agent's last plan (the same free
+broadcast, docs/model.md, 9a). A wind-aware planner reads its view in the air mass of the mean wind
 (:func:`nbo_casadi.wind.air_view`), and the backup protocol runs in the same axes.
 """
 
@@ -102,6 +103,9 @@ class World:
     # each UAV's flight-dynamics model and autopilot (nbo_casadi.flight.fdm.FlownUAV) with
     # world.dynamics: jsbsim; None: the kinematic world
     flight: list | None = None
+    # planner.coordination shared: every agent's last broadcast plan
+    # (policies.BroadcastPlan, None where it has none); None in the joint mode
+    plans: list | None = None
 
 
 def prior_covariance(scenario: Scenario) -> np.ndarray:
@@ -197,6 +201,7 @@ def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView
         None if agent.budget is None else agent.budget.beta,
         None if world.backup_disks is None else list(world.backup_disks),
         autopilot(world),
+        None if world.plans is None else tuple(world.plans),
     )
 
 
@@ -425,6 +430,8 @@ def start(
         world.speed_refs = world.uav_states[:, 2].copy()
     if s.dynamics == "jsbsim":
         world.flight = flight_start(s, world)
+    if s.coordination == "shared":  # nobody has broadcast a plan yet
+        world.plans = [None] * s.n_uavs
     agents = [
         Agent(
             i,
@@ -686,6 +693,8 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
                 for i, (disk, d) in enumerate(zip(world.backup_disks, decisions, strict=True))
             ]
             record["backup_disks"] = [[*np.ravel(c).tolist(), r] for c, r in world.backup_disks]
+    if world.plans is not None:  # broadcast beside the proposals, read at the next step
+        world.plans = [d.broadcast for d in decisions]
     state.log.append(record)
     world.uav_positions.append(positions)
     world.uav_states = next_states

@@ -353,6 +353,25 @@ def test_the_stress_slice_keeps_the_separation_for_every_policy(policy, monkeypa
     assert min(r["min_distance"] for r in rows) < 3 * S  # and the scenes do bring them close
 
 
+def test_the_stress_slice_keeps_the_separation_with_shared_plans():
+    """The same slice with planner.coordination shared: the protocol checks controls, not
+    plans, so the guarantee holds for an agent planning against the others' plans."""
+    tool = load_tool("stress_separation")
+    scenes = tool.stress_scenes(STRESS_SLICE, seed=0, max_uavs=4)
+    shared = [
+        (name, {**spec, "planner": {**spec["planner"], "coordination": "shared"}})
+        for name, spec in scenes
+    ]
+    rows = [tool.run_scene((name, spec, "nbo", 8, 3)) for name, spec in shared]
+    assert sum(r["recoverable"] for r in rows) >= 10
+    for r in rows:
+        assert r["error"] is None, r
+        if r["recoverable"]:
+            assert r["violations"] == 0 and r["uncertified_steps"] == 0, r
+            assert r["min_distance"] >= S - TOL, r
+    assert min(r["min_distance"] for r in rows) < 3 * S
+
+
 def test_head_on_keeps_the_separation_in_every_step(two_uav):
     off = run(scene(two_uav, 0.0, HEAD_ON, one_target()))
     least = assert_figures_agree(off)

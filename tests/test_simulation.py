@@ -45,6 +45,51 @@ def test_plan_unchanged_when_other_agents_tracks_are_garbage(tiny):
     assert plan_signature(state2.planner.plan(views(state2)[1])) == ref
 
 
+# what a planner may read (docs/model.md, 8): its own tracks and memory, the UAV states and
+# history, the free safety broadcast (sides, disks, autopilot), its own beta, and with
+# planner.coordination shared the others' broadcast plans; nothing of another agent's tracker
+VIEW_FIELDS = {
+    "agent",
+    "step",
+    "uav_states",
+    "uav_history",
+    "track_means",
+    "track_covs",
+    "track_history",
+    "previous_plan",
+    "backup_sides",
+    "beta",
+    "backup_disks",
+    "autopilot",
+    "plans",
+}
+
+
+def test_an_agent_view_holds_only_what_the_agent_may_read():
+    import dataclasses
+
+    from nbo_casadi.policies import AgentView
+
+    assert {f.name for f in dataclasses.fields(AgentView)} == VIEW_FIELDS
+
+
+def test_a_shared_plan_is_unchanged_when_other_agents_tracks_are_garbage(tiny):
+    from nbo_casadi.scenario import replace
+
+    sc = replace(tiny, **{"planner.coordination": "shared"})
+    state = start(sc)
+    for _ in range(2):
+        advance(state)  # messages flow, plans are broadcast
+    sense_and_track(state)
+    assert all(p is not None for p in state.world.plans)
+    ref = plan_signature(state.planner.plan(views(state)[1]))
+    for rec in state.agents[0].tracker._records:
+        for arr in (rec.x_prior, rec.P_prior, rec.x_post, rec.P_post):
+            arr[...] = np.nan
+    state.agents[0].previous_plan = None  # its memory too: only its broadcast plan crosses
+    assert plan_signature(state.planner.plan(views(state)[1])) == ref
+
+
 def test_agents_only_share_what_was_sent(tiny):
     state = start(tiny)
     rec = advance(state)

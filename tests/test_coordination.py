@@ -1,0 +1,207 @@
+"""planner.coordination: the shared-plan NLP against the joint one (docs/model.md, 9a)."""
+
+from dataclasses import replace as dc_replace
+
+import numpy as np
+import pytest
+
+from nbo_casadi.kinematics import uav_step_clipped
+from nbo_casadi.nbo import (
+    CommParams,
+    PlanInputs,
+    ProblemStructure,
+    build_problem,
+    encode_comm,
+)
+from nbo_casadi.policies import AgentView, BroadcastPlan, shifted_plans
+from nbo_casadi.scenario import load_scenario, replace
+from nbo_casadi.simulation import act, advance, plan_all, run, sense_and_track, start, views
+
+from .conftest import SCENARIOS
+
+
+def _shared(sc):
+    return replace(sc, **{"planner.coordination": "shared"})
+
+
+def test_the_key_defaults_to_joint_and_names_itself_when_wrong(two_uav):
+    assert two_uav.coordination == "joint"
+    with pytest.raises(ValueError, match="planner.coordination"):
+        replace(two_uav, **{"planner.coordination": "sequential"})
+
+
+def test_with_one_uav_the_shared_plan_is_the_joint_plan(two_uav):
+    solo = replace(two_uav, steps=4, uavs=[two_uav.to_dict()["uavs"][0]], n_uavs=1)
+    joint, shared = run(solo), run(_shared(solo))
+    for a, b in zip(joint.steps, shared.steps, strict=True):
+        assert a["uavs"] == b["uavs"]
+        (da,), (db,) = a["decisions"], b["decisions"]
+        assert da["control"] == db["control"] and da["cost"] == db["cost"]
+        assert da["planned_path"] == db["planned_path"]
+
+
+def _rollout(sc, state, controls):
+    out = []
+    for u in controls:
+        state = uav_step_clipped(state, u, sc.T, sc.g, sc.v_min, sc.v_max)
+        out.append(state)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("separation", [0.0, 25.0])
+def test_the_shared_nlp_is_the_joint_nlp_with_the_others_controls_fixed(separation):
+    """On snapshots of a three_uav run, for each agent and a comm sequence with messages:
+    J of the agent-frame joint NLP at (own controls, others' controls) equals J of the
+    shared-plan NLP at the own controls with the others' rolled-out states as parameters,
+    term by term, separation rows included."""
+    sc = load_scenario(SCENARIOS / "three_uav.yaml", {"uav.min_separation": separation})
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    joint = build_problem(sc, ProblemStructure(N, M, H, L, own_sensor_only=True))
+    shared = build_problem(
+        _shared(sc), ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
+    )
+    assert joint.n_x == N * shared.n_x  # the shared NLP plans one UAV
+    rng = np.random.default_rng(7)
+    state = start(sc)
+    compared = 0
+    for _ in range(3):
+        sense_and_track(state)
+        for view in views(state):
+            perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
+            s0 = view.uav_states[perm]
+            controls = rng.uniform([-sc.f_max, -sc.phi_max], [sc.f_max, sc.phi_max], (N, H, 2))
+            states = np.array([_rollout(sc, s0[j], controls[j]) for j in range(N)])
+            sense = np.eye(N)[0]
+            sides = None if view.backup_sides is None else view.backup_sides[perm]
+            base = PlanInputs(
+                s0,
+                view.track_means,
+                view.track_covs,
+                view.uav_history[:, perm],
+                view.track_history,
+                sense,
+                50.0,
+                backup_sides=sides,
+            )
+            x_joint = joint.pack_x(controls, states)
+            x_shared = shared.pack_x(controls[:1], states[:1])
+            inputs = dc_replace(base, other_plans=states[1:])
+            p_none = shared.pack_params(inputs, CommParams.none(shared.structure))
+            positions = joint.positions(
+                x_joint, joint.pack_params(base, CommParams.none(joint.structure))
+            )
+            np.testing.assert_array_equal(shared.positions(x_shared, p_none), positions)
+            sequence = ((1, 0), None, (2, 1), (1, 1), None, (2, 0))
+            comm = encode_comm(joint.structure, 0, sequence, positions, sc.comm_range)
+            a = joint.terms(x_joint, joint.pack_params(base, comm))
+            b = shared.terms(x_shared, shared.pack_params(inputs, comm))
+            assert a.comm.sum() > 0  # the sequence's messages are booked
+            for name in ("trace", "comm", "ectg"):
+                np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-9)
+            assert b.separation == pytest.approx(a.separation, abs=1e-9)
+            assert b.total == pytest.approx(a.total, abs=1e-9)
+            if separation:
+                va = joint.separation_values(x_joint, joint.pack_params(base, comm))
+                vb = shared.separation_values(x_shared, shared.pack_params(inputs, comm))
+                np.testing.assert_allclose(vb["margin"], va["margin"], rtol=0, atol=1e-9)
+            compared += 1
+        act(state, plan_all(state))  # on to the next snapshot
+    assert compared == 3 * N
+
+
+def test_the_shared_solve_is_the_joint_solve_with_the_others_fixed(three_uav):
+    """The optimum of the shared NLP is the joint NLP's optimum over the agent's controls
+    with the other UAVs' controls and states held fixed by their bounds."""
+    sc = three_uav
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    joint = build_problem(sc, ProblemStructure(N, M, H, L, own_sensor_only=True))
+    shared = build_problem(
+        _shared(sc), ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
+    )
+    state = start(sc)
+    sense_and_track(state)
+    view = views(state)[1]
+    perm = np.array([1, 0, 2])
+    s0 = view.uav_states[perm]
+    controls = np.zeros((N, H, 2))
+    controls[1, :, 1], controls[2, :, 0] = 0.2, 1.0
+    states = np.array([_rollout(sc, s0[j], controls[j]) for j in range(N)])
+    base = PlanInputs(
+        s0, view.track_means, view.track_covs, view.uav_history[:, perm],
+        view.track_history, np.eye(N)[0], 1.0,
+    )  # fmt: skip
+    inputs = dc_replace(base, other_plans=states[1:])
+    positions = joint.positions(
+        joint.pack_x(controls, states), joint.pack_params(base, CommParams.none(joint.structure))
+    )
+    comm = encode_comm(joint.structure, 0, ((1, 0),) + (None,) * (H - 1), positions, 1e9)
+    p_joint, p_shared = joint.pack_params(base, comm), shared.pack_params(inputs, comm)
+    x0 = joint.pack_x(controls, states)
+    lbx, ubx = joint.lbx.copy(), joint.ubx.copy()
+    for j in range(1, N):
+        for group in (f"controls[{j}]", f"states[{j}]"):
+            a, b = joint.x_groups[group]
+            lbx[a:b] = ubx[a:b] = x0[a:b]
+    sol = joint.solver(
+        x0=joint.nlp_x0(x0, p_joint), p=p_joint, lbx=lbx, ubx=ubx, lbg=joint.lbg, ubg=joint.ubg
+    )
+    x_joint = np.asarray(sol["x"]).ravel()[: joint.n_x]
+    got = shared.solve(p_shared, shared.pack_x(controls[:1], states[:1]))
+    assert got.success
+    # the last control moves no planned position (Euler: node H's position is set by node
+    # H - 1's speed and heading), so the cost does not fix it: compared up to it
+    own, fixed = shared.controls(got.x)[0], joint.controls(x_joint)[0]
+    np.testing.assert_allclose(own[:-1], fixed[:-1], atol=1e-4)
+    np.testing.assert_allclose(
+        shared.states(got.x)[0, :, 0:2], joint.states(x_joint)[0, :, 0:2], atol=1e-3
+    )
+    assert shared.objective(got.x, p_shared) == pytest.approx(
+        joint.objective(x_joint, p_joint), rel=1e-7
+    )
+
+
+def test_the_shift_flies_the_broadcast_plan_on_and_the_planless_fly_their_backup(two_uav):
+    sc = two_uav
+    H = sc.horizon
+    controls = np.column_stack([np.linspace(-1, 1, H), np.linspace(0.3, -0.3, H)])
+    s0 = np.array([0.0, 0.0, 20.0, 0.5])
+    planned = _rollout(sc, s0, controls)
+    view = AgentView(
+        0, 5, np.array([planned[0], [300.0, 0.0, 25.0, 0.0]]), np.zeros((1, 2, 2)),
+        np.zeros((2, 4)), np.zeros((2, 4, 4)), np.zeros((1, 2, 2)), None,
+        backup_sides=np.array([1, -1]),
+        plans=(BroadcastPlan(4, controls, planned), None),
+    )  # fmt: skip
+    out = shifted_plans(view, sc)
+    # flown on from where the plan's first control led: its own states, one step on ...
+    np.testing.assert_allclose(out[0, : H - 1], planned[1:], rtol=0, atol=1e-12)
+    # ... and its last control once more
+    np.testing.assert_array_equal(
+        out[0, -1], uav_step_clipped(planned[-1], controls[-1], sc.T, sc.g, sc.v_min, sc.v_max)
+    )
+    # a UAV without a plan: its backup circle on its committed side (right: -phi_max)
+    backup = _rollout(sc, view.uav_states[1], np.tile([0.0, -sc.phi_max], (H, 1)))
+    np.testing.assert_array_equal(out[1], backup)
+
+
+def test_a_shared_plan_reads_the_broadcast_plans_and_broadcasts_its_own(three_uav):
+    sc = _shared(three_uav)
+    state = start(sc)
+    assert state.world.plans == [None] * sc.n_uavs
+    advance(state)
+    plans = state.world.plans
+    assert all(isinstance(p, BroadcastPlan) and p.step == 0 for p in plans)
+    sense_and_track(state)
+    view = views(state)[0]
+    assert view.plans == tuple(plans)
+    with_plans = state.planner.plan(view)
+    without = state.planner.plan(dc_replace(view, plans=None, previous_plan=view.previous_plan))
+    assert with_plans.plan.cost != without.plan.cost  # the others' plans enter the NLP
+    # the broadcast is the agent's own plan: its planned path is the broadcast states'
+    np.testing.assert_array_equal(with_plans.planned_path, with_plans.broadcast.states[:, 0:2])
+
+
+def test_a_joint_run_has_no_broadcast_plans(tiny):
+    state = start(tiny)
+    advance(state)
+    assert state.world.plans is None and views(state)[0].plans is None
