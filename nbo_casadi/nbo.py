@@ -673,57 +673,130 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         P["keep"] = ca.SX.sym("keep")
     booked_in_stages = max(H - delay, 0)  # messages of plan steps 0 .. this - 1
 
+    sensors = [0] if st.own_sensor_only else list(range(N))  # the booked sensors
+
+    def target_terms(
+        xi0, P0, hist_xy, sensor_xy, sense, sel_pos, weights, keep, ends, counted, lift, m
+    ):
+        """One target's stage traces Tr P+_{m,k+1} (k = 0..H-1) and cost-to-go: ``hist_xy(n)``
+        its filtered position at history step n < 0, ``sensor_xy(j, n)`` booked sensor j's
+        position at node n, ``sel_pos`` each step's message-sender position, ``ends`` the
+        UAVs counted by the cost-to-go at node H."""
+        xi = [xi0]
+        for _ in range(H):
+            xi.append(ca.mtimes(F, xi[-1]))
+
+        def target_xy(n):
+            return hist_xy(n) if n < 0 else xi[n][0:2]
+
+        def message(Pm, sent, name):
+            """(1 - p) of the update by the message of plan step ``sent``."""
+            w = weights[sent]
+            booked = ca.sum1(ca.sum2(w))
+            if keep is not None:
+                booked = keep * booked
+            sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
+            Rm = R(sel_tgt, sel_pos[sent])
+            booked = booked * booked_share_of(Pm, Rm, sel_tgt, sel_pos[sent])
+            return lift(covariance_update(Pm, Rm, booked), name)
+
+        # every covariance is rebuilt from its upper triangle: the lower entries would
+        # repeat the upper ones' arithmetic in the graph and in its derivatives
+        Pm = _symmetric(ca.reshape(P0, 4, 4))
+        traces = []
+        for k in range(H):
+            Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
+            for j in sensors:
+                at = (target_xy(k + 1), sensor_xy(j, k + 1))
+                Rm = R(*at)
+                Pm = covariance_update(Pm, Rm, sense[j] * booked_share_of(Pm, Rm, *at))
+                Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
+            sent = k - delay  # the plan step whose message arrives at node k + 1
+            if sent >= 0:
+                Pm = message(Pm, sent, f"P[{m}].message[{sent}]")
+            traces.append(ca.trace(Pm))
+        ectg = 0
+        if sc.ectg != "none":  # what the end of the horizon leaves behind
+            for sent in range(booked_in_stages, H):  # arriving after the horizon
+                Pm = message(Pm, sent, f"P[{m}].late_message[{sent}]")
+            ectg = travel_ectg(
+                Pm, xi[H][0:2], ends, sc.v_max, sc.T, sc.q_tilde, sc.ectg_weight, counted
+            )
+        return traces, ectg
+
+    n_sel = H if sc.ectg != "none" else booked_in_stages  # plan steps whose message is booked
+    keep = P.get("keep")
+    ends = [pos(j, H) for j in range(N)]
+    counted = P["sense"] if sc.ectg == "own" else None
+    if sc.ectg == "own" and st.own_sensor_only:
+        ends, counted = ends[:1], None  # the agent frame books UAV 0 alone
+
+    def message_positions(lift):
+        sel_pos = []
+        for k, w in enumerate(weights[:n_sel]):
+            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
+            sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
+        return sel_pos
+
     def belief(lift):
         traces = ca.SX.zeros(M, H)
         ectg = ca.SX.zeros(M, 1)
-        sel_pos = []
-        for k, w in enumerate(weights[: H if sc.ectg != "none" else booked_in_stages]):
-            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
-            sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
+        sel_pos = message_positions(lift)
         for m in range(M):
-            xi = [P["xi0"][:, m]]
-            for _ in range(H):
-                xi.append(ca.mtimes(F, xi[-1]))
 
-            def target_xy(n, m=m, xi=xi):
-                return P["hist_xi"][:, (L + n) * M + m] if n < 0 else xi[n][0:2]
+            def hist_xy(n, m=m):
+                return P["hist_xi"][:, (L + n) * M + m]
 
-            def message(Pm, sent, name, target_xy=target_xy):
-                """(1 - p) of the update by the message of plan step ``sent``."""
-                w = weights[sent]
-                booked = ca.sum1(ca.sum2(w))
-                if "keep" in P:
-                    booked = P["keep"] * booked
-                sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
-                Rm = R(sel_tgt, sel_pos[sent])
-                booked = booked * booked_share_of(Pm, Rm, sel_tgt, sel_pos[sent])
-                return lift(covariance_update(Pm, Rm, booked), name)
-
-            # every covariance is rebuilt from its upper triangle: the lower entries would
-            # repeat the upper ones' arithmetic in the graph and in its derivatives
-            Pm = _symmetric(ca.reshape(P["P0"][:, m], 4, 4))
+            t, e = target_terms(
+                P["xi0"][:, m], P["P0"][:, m], hist_xy, pos, P["sense"], sel_pos, weights,
+                keep, ends, counted, lift, m,
+            )  # fmt: skip
             for k in range(H):
-                Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
-                for j in [0] if st.own_sensor_only else range(N):
-                    at = (target_xy(k + 1), pos(j, k + 1))
-                    Rm = R(*at)
-                    Pm = covariance_update(Pm, Rm, P["sense"][j] * booked_share_of(Pm, Rm, *at))
-                    Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
-                sent = k - delay  # the plan step whose message arrives at node k + 1
-                if sent >= 0:
-                    Pm = message(Pm, sent, f"P[{m}].message[{sent}]")
-                traces[m, k] = ca.trace(Pm)
-            if sc.ectg != "none":  # what the end of the horizon leaves behind
-                for sent in range(booked_in_stages, H):  # arriving after the horizon
-                    Pm = message(Pm, sent, f"P[{m}].late_message[{sent}]")
-                ends = [pos(j, H) for j in range(N)]
-                counted = P["sense"] if sc.ectg == "own" else None
-                if sc.ectg == "own" and st.own_sensor_only:
-                    ends, counted = ends[:1], None  # the agent frame books UAV 0 alone
-                ectg[m] = travel_ectg(
-                    Pm, xi[H][0:2], ends, sc.v_max, sc.T, sc.q_tilde, sc.ectg_weight, counted
-                )
+                traces[m, k] = t[k]
+            if sc.ectg != "none":
+                ectg[m] = e
         return traces, ectg
+
+    def mapped_belief():
+        """:func:`belief` with one target's recursion a CasADi function, mapped over the M
+        targets and called once: its code and its derivatives' are generated once, not M
+        times (the shared-plan frame; booked sensor: UAV 0 alone)."""
+
+        def symmetric(value, name):
+            return _unvech(_vech(value), value.shape)
+
+        b = {
+            "xi0": ca.SX.sym("xi0", 4),
+            "P0": ca.SX.sym("P0", 16),
+            "hist": ca.SX.sym("hist", 2, L),
+            "own": ca.SX.sym("own", 2, H),
+            "sense": ca.SX.sym("sense", 1),
+            "sel": ca.SX.sym("sel", 2, n_sel),
+            "w": ca.SX.sym("w", N * (L + 1), H),
+            "keep": ca.SX.sym("keep", 1 if keep is not None else 0),
+            "ends": ca.SX.sym("ends", 2, len(ends)),
+        }
+        t, e = target_terms(
+            b["xi0"], b["P0"], lambda n: b["hist"][:, L + n], lambda j, n: b["own"][:, n - 1],
+            b["sense"], [b["sel"][:, k] for k in range(n_sel)],
+            [ca.reshape(b["w"][:, k], N, L + 1) for k in range(H)],
+            b["keep"] if keep is not None else None,
+            [b["ends"][:, j] for j in range(len(ends))], None, symmetric, 0,
+        )  # fmt: skip
+        block = ca.Function(
+            "nbo_target", list(b.values()), [ca.vertcat(*t), e], list(b), ["trace", "ectg"],
+            {"never_inline": True},
+        )  # fmt: skip
+        mapped = block.map("nbo_targets", "serial", M, [], [], {"never_inline": True})
+        sel_pos = message_positions(symmetric)
+        hist = ca.horzcat(*[P["hist_xi"][:, c * M + m] for m in range(M) for c in range(L)])
+        trace, ectg = mapped(
+            P["xi0"], P["P0"], hist if L else ca.SX(2, 0),
+            ca.horzcat(*[pos(0, n) for n in range(1, H + 1)]), P["sense"][0],
+            ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0), P["comm_w"],
+            keep if keep is not None else ca.SX(0, 1), ca.horzcat(*ends),
+        )  # fmt: skip
+        return trace.T, ectg.T
 
     nested_at: list[ca.SX] = []  # each lift point's value as a function of (x, p)
 
@@ -731,7 +804,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         nested_at.append(_vech(value))
         return _unvech(nested_at[-1], value.shape)
 
-    traces, ectg = belief(at)  # nested: the cost as a function of (x, p)
+    mapped = _mapped(sc, st)
+    # nested: the cost as a function of (x, p)
+    traces, ectg = mapped_belief() if mapped else belief(at)
     lifted_vars: list[ca.SX] = []  # z, one block per lift point
     lifted_at: list[ca.SX] = []  # its defining value in terms of x, p and earlier blocks
 
@@ -879,11 +954,21 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     """Whether the NLP uses the lifted formulation (``solver.formulation``; ``auto``: lifted
     from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
-    and solve faster nested)."""
+    and solve faster nested). The shared-plan frame is nested under ``auto``: its targets'
+    recursions are one mapped block (:func:`_mapped`), each dense in the one planned UAV."""
     choice = scenario.solver_formulation
-    if choice == "auto":  # (the shared-plan frame plans one UAV: M pairs)
-        return structure.n_planned * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
+    if choice == "auto":
+        if structure.shared_plans:
+            return False
+        return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"
+
+
+def _mapped(scenario: Scenario, structure: ProblemStructure) -> bool:
+    """Whether one target's belief recursion is a CasADi function mapped over the targets
+    (the nested shared-plan frame): the generated code then holds one block and its
+    derivatives once, whatever M is, instead of M unrolled copies."""
+    return structure.shared_plans and not _lifted(scenario, structure)
 
 
 _VECH = [(i, j) for j in range(4) for i in range(j + 1)]  # upper triangle, column-major

@@ -2,9 +2,11 @@
 
 from dataclasses import replace as dc_replace
 
+import casadi as ca
 import numpy as np
 import pytest
 
+from nbo_casadi import nbo
 from nbo_casadi.kinematics import uav_step_clipped
 from nbo_casadi.nbo import (
     CommParams,
@@ -30,14 +32,57 @@ def test_the_key_defaults_to_joint_and_names_itself_when_wrong(two_uav):
         replace(two_uav, **{"planner.coordination": "sequential"})
 
 
-def test_with_one_uav_the_shared_plan_is_the_joint_plan(two_uav):
+def test_with_one_uav_the_shared_plan_is_the_joint_plan(two_uav, monkeypatch):
+    """Exactly, with the targets' recursions unrolled as in the joint NLP; to rounding with
+    them mapped (the default: the same arithmetic in another order)."""
     solo = replace(two_uav, steps=4, uavs=[two_uav.to_dict()["uavs"][0]], n_uavs=1)
     joint, shared = run(solo), run(_shared(solo))
-    for a, b in zip(joint.steps, shared.steps, strict=True):
-        assert a["uavs"] == b["uavs"]
-        (da,), (db,) = a["decisions"], b["decisions"]
-        assert da["control"] == db["control"] and da["cost"] == db["cost"]
-        assert da["planned_path"] == db["planned_path"]
+    monkeypatch.setattr(nbo, "_mapped", lambda scenario, structure: False)
+    nbo._cached_build.cache_clear()
+    unrolled = run(_shared(solo))
+    nbo._cached_build.cache_clear()
+    for a, b, c in zip(joint.steps, shared.steps, unrolled.steps, strict=True):
+        (da,), (db,), (dc,) = a["decisions"], b["decisions"], c["decisions"]
+        assert a["uavs"] == c["uavs"] and da["control"] == dc["control"]
+        assert da["cost"] == dc["cost"] and da["planned_path"] == dc["planned_path"]
+        np.testing.assert_allclose(b["uavs"], a["uavs"], rtol=1e-9)
+        np.testing.assert_allclose(db["control"], da["control"], rtol=1e-9, atol=1e-12)
+        assert db["cost"] == pytest.approx(da["cost"], rel=1e-9)
+
+
+def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
+    """The shared-plan NLP with one target's recursion mapped over the targets has the cost
+    terms and derivatives of the unrolled one."""
+    sc = _shared(three_uav)
+    st = ProblemStructure(
+        sc.n_uavs, sc.n_targets, sc.horizon, sc.history, own_sensor_only=True, shared_plans=True
+    )
+    mapped = nbo._build(nbo._model_only(sc), st)
+    monkeypatch.setattr(nbo, "_mapped", lambda scenario, structure: False)
+    unrolled = nbo._build(nbo._model_only(sc), st)
+    assert nbo._mapped.__name__ == "<lambda>"  # (the patch held for the second build)
+    rng = np.random.default_rng(3)
+    state = start(sc)
+    sense_and_track(state)
+    view = views(state)[2]
+    inputs = PlanInputs(
+        view.uav_states[[2, 0, 1]], view.track_means, view.track_covs,
+        view.uav_history[:, [2, 0, 1]], view.track_history, np.eye(3)[0], 20.0,
+        other_plans=rng.normal(0, 200, (2, sc.horizon, 4)) + [0, 0, 20, 0],
+    )  # fmt: skip
+    x = mapped.rollout(inputs.uav_states, rng.uniform(-0.5, 0.5, (1, sc.horizon, 2)))
+    positions = mapped.positions(x, mapped.pack_params(inputs, CommParams.none(st)))
+    comm = encode_comm(st, 0, ((1, 1), None, (2, 1)) * 2, positions, sc.comm_range)
+    p = mapped.pack_params(inputs, comm)
+    a, b = mapped.terms(x, p), unrolled.terms(x, p)
+    for name in ("trace", "comm", "ectg"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-9)
+    ga, gb = (
+        ca.Function("g", [q.nlp["x"], q.nlp["p"]], [ca.gradient(q.nlp["f"], q.nlp["x"])])
+        for q in (mapped, unrolled)
+    )
+    xn = mapped.nlp_x0(x, p)
+    np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, p)), rtol=1e-9, atol=1e-9)
 
 
 def _rollout(sc, state, controls):

@@ -18,6 +18,10 @@ Sections (each can be skipped, see --help):
   in ``--workers`` processes (its times are not the 1-core timing);
 - scaling: fast search time per decision on generated scenes, N in {2, 3, 4, 6, 8} UAVs and
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
+- teams (the scaling section per ``planner.coordination``), on N = M teams (``shared`` to
+  64, ``joint`` to 8): each size in a fresh process with an empty compile cache, its first
+  compile (build, C code, gcc), the wall and CPU time per decision of whole steps of the
+  policy, and the process's peak memory (and gcc's);
 - separation: what the minimum UAV separation costs: the fast search's decisions on the
   snapshots of three_uav (12 steps) and generated scenes (3x4, 8x8) run with the shipped
   25 m, each decided again with ``uav.min_separation`` 0 and with the 25 m kept for gusts
@@ -67,7 +71,7 @@ ACTION_TOL = 0.01  # own control within 1 % of its bound counts as the same kine
 
 
 # ----- snapshots ---------------------------------------------------------------------------------
-SECTIONS = ("build", "timing", "quality", "scaling", "separation", "stress", "run")
+SECTIONS = ("build", "timing", "quality", "scaling", "teams", "separation", "stress", "run")
 
 
 def scenario(name: str, **overrides):
@@ -334,6 +338,73 @@ def bench_scaling(sizes, steps: int) -> list:
             }
         )
         print(f"  scaling N={n} M={m}: {rows[-1]['median_ms']:.0f} ms", flush=True)
+    return rows
+
+
+def team_row(args: tuple) -> dict:
+    """One N = M team of ``generated`` under ``planner.coordination``, in this (fresh)
+    process with an empty compile cache: the first compile, then every decision of
+    ``steps`` steps of the nbo policy after the first (which the compile may slow)."""
+    import resource
+
+    coordination, n, steps = args
+    from nbo_casadi.policies import make_planner
+
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ[cc.CACHE_ENV] = cache
+        set_compile(True)
+        sc = replace(generated(n, n), steps=steps, **{"planner.coordination": coordination})
+        shared = coordination == "shared"
+        st = ProblemStructure(
+            n, n, sc.horizon, sc.history, own_sensor_only=True, shared_plans=shared
+        )
+        t = time.perf_counter()
+        problem = build_problem(sc, st)
+        build_s = time.perf_counter() - t
+        _ = problem.solver.function  # codegen and gcc (NBO_COMPILE=wait), or uncompiled
+        compile_s = time.perf_counter() - t
+        info = problem.solver.info
+        state = sim.start(sc, planner=make_planner(sc))
+        runs = []
+        for _ in range(steps):
+            sim.sense_and_track(state)
+            decisions = []
+            for view in sim.views(state):
+                t, c = time.perf_counter(), time.process_time()
+                decisions.append(state.planner.plan(view))
+                if view.step >= 1:
+                    runs.append(
+                        {"seconds": time.perf_counter() - t, "cpu": time.process_time() - c}
+                    )
+            sim.act(state, decisions)
+        mb = 1024.0
+        return {
+            "coordination": coordination,
+            "n_uavs": n,
+            "n_targets": n,
+            "build_s": build_s,
+            "first_compile_s": compile_s,
+            "compiled": bool(info and info.compiled),
+            "reason": "" if info is None else info.reason,
+            **stats(runs),
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / mb,
+            "gcc_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / mb,
+            "load": [round(x, 2) for x in os.getloadavg()],
+        }
+
+
+def bench_teams(cases, steps: int) -> list:
+    """:func:`team_row` of each (coordination, N) in a fresh process of its own."""
+    rows = []
+    for case in cases:
+        with mp.get_context("spawn").Pool(1) as pool:
+            rows.append(pool.apply(team_row, ((*case, steps),)))
+        r = rows[-1]
+        print(
+            f"  {r['coordination']} N=M={r['n_uavs']}: compile {r['first_compile_s']:.0f} s, "
+            f"{r['median_ms']:.0f} / {r['p95_ms']:.0f} ms, {r['peak_rss_mb']:.0f} MB",
+            flush=True,
+        )
     return rows
 
 
@@ -629,6 +700,40 @@ def report(res: dict) -> str:
                 ],
             ),
         ]
+    if "teams" in res:
+        rows = [
+            [
+                r["coordination"],
+                r["n_uavs"],
+                "yes" if r["compiled"] else "no",
+                f"{r['first_compile_s']:.1f}",
+                f"{r['median_ms']:.0f}",
+                f"{r['p95_ms']:.0f}",
+                f"{r['cpu_median_ms']:.0f}",
+                f"{r['cpu_p95_ms']:.0f}",
+                f"{r['peak_rss_mb']:.0f}",
+                f"{r['gcc_peak_rss_mb']:.0f}",
+            ]
+            for r in res["teams"]
+        ]
+        out += [
+            "\nscaling per coordination (generated N = M scenes, L = 1, H = 6, one core)",
+            table(
+                rows,
+                [
+                    "mode",
+                    "N = M",
+                    "compiled",
+                    "first compile s",
+                    "wall median ms",
+                    "wall p95 ms",
+                    "cpu median ms",
+                    "cpu p95 ms",
+                    "peak MB",
+                    "gcc peak MB",
+                ],
+            ),
+        ]
     if "separation" in res:
         rows = [
             [
@@ -729,6 +834,16 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--quality-l1", type=int, default=102, help="snapshots with L = 1 (729 NLPs each)"
     )
+    ap.add_argument(
+        "--team-sizes",
+        type=int,
+        nargs="*",
+        default=[2, 4, 8, 16, 32, 64],
+        help="N = M of the scaling section's per-coordination rows",
+    )
+    ap.add_argument(
+        "--joint-max", type=int, default=8, help="largest N = M run with coordination joint"
+    )
     args = ap.parse_args(argv)
     if args.only is not None:
         args.skip = [name for name in SECTIONS if name not in args.only]
@@ -778,6 +893,12 @@ def main(argv=None) -> int:
         if q:
             sizes = [(2, 2), (4, 4)]
         res["scaling"] = bench_scaling(sizes, 2 if q else 3)
+    if "teams" not in args.skip:
+        sizes = [2, 4] if q else args.team_sizes
+        teams = [("shared", n) for n in sizes] + [
+            ("joint", n) for n in sizes if n <= args.joint_max
+        ]
+        res["teams"] = bench_teams(teams, 2 if q else 3)
     if "separation" not in args.skip:
         scenes = (
             [("2x2", generated(2, 2), 2)]
