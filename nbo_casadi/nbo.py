@@ -731,10 +731,12 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     if sc.ectg == "own" and st.own_sensor_only:
         ends, counted = ends[:1], None  # the agent frame books UAV 0 alone
 
-    def message_positions(lift):
+    def message_positions(lift, senders=range(N)):
         sel_pos = []
         for k, w in enumerate(weights[:n_sel]):
-            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
+            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in senders for lag in range(L + 1))
+            if not len(senders):  # one UAV: no message to book
+                pos_k = ca.SX.zeros(2, 1)
             sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
         return sel_pos
 
@@ -774,27 +776,32 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             "sel": ca.SX.sym("sel", 2, n_sel),
             "w": ca.SX.sym("w", N * (L + 1), H),
             "keep": ca.SX.sym("keep", 1 if keep is not None else 0),
-            "ends": ca.SX.sym("ends", 2, len(ends)),
+            "ends": ca.SX.sym("ends", 2, len(ends) - 1),  # the other UAVs' at node H
         }
         t, e = target_terms(
             b["xi0"], b["P0"], lambda n: b["hist"][:, L + n], lambda j, n: b["own"][:, n - 1],
             b["sense"], [b["sel"][:, k] for k in range(n_sel)],
             [ca.reshape(b["w"][:, k], N, L + 1) for k in range(H)],
             b["keep"] if keep is not None else None,
-            [b["ends"][:, j] for j in range(len(ends))], None, symmetric, 0,
+            [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(ends) - 1)], None,
+            symmetric, 0,
         )  # fmt: skip
         block = ca.Function(
             "nbo_target", list(b.values()), [ca.vertcat(*t), e], list(b), ["trace", "ectg"],
             {"never_inline": True},
         )  # fmt: skip
         mapped = block.map("nbo_targets", "serial", M, [], [], {"never_inline": True})
-        sel_pos = message_positions(symmetric)
+        # the agent (UAV 0) sends, never receives, its own messages: the senders' positions
+        # are the other UAVs', parameters, and the block's one input that moves with x is
+        # its own path
+        sel_pos = message_positions(symmetric, senders=range(1, N))
         hist = ca.horzcat(*[P["hist_xi"][:, c * M + m] for m in range(M) for c in range(L)])
         trace, ectg = mapped(
             P["xi0"], P["P0"], hist if L else ca.SX(2, 0),
             ca.horzcat(*[pos(0, n) for n in range(1, H + 1)]), P["sense"][0],
             ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0), P["comm_w"],
-            keep if keep is not None else ca.SX(0, 1), ca.horzcat(*ends),
+            keep if keep is not None else ca.SX(0, 1),
+            ca.horzcat(*ends[1:]) if len(ends) > 1 else ca.SX(2, 0),
         )  # fmt: skip
         return trace.T, ectg.T
 

@@ -135,6 +135,10 @@ def retry_separation(
     keeps the separation or it is off)."""
     if plan.x is None or not (plan.separation_shortfall or 0.0) > SEPARATION_TOL:
         return 0
+    if problem.structure.shared_plans:
+        # the shortfall of a shared plan is against the others' plans, parameters that a
+        # restart cannot move (16 UAVs: 12 retries of 12 kept the cost to 2e-6)
+        return 0
     st, sc = problem.structure, problem.scenario
     p_none = problem.pack_params(inputs, CommParams.none(st))
     comm = encode_comm(st, agent, plan.sequence, problem.positions(x_guess, p_none), sc.comm_range)
