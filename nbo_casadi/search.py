@@ -392,6 +392,26 @@ def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
     return entry.maps[n]
 
 
+def _split_objective_map(problem: NBOProblem, n: int) -> ca.Function:
+    """(x, p, comm_w columns (n_w, n)) -> J(x, p with each column as its comm_w), n at once
+    with x and p passed once (the shared-plan scorer: :class:`SequenceScorer`); on the same
+    J as :func:`_objective_map`, compiled once it is there."""
+    _objective_map(problem, 1)  # the entry, polled for its compiled J
+    entry = _OBJECTIVES[id(problem)]
+    key = ("split", n)
+    if key not in entry.maps:
+        a, b = problem.p_groups["comm_w"]
+        x, p, w = (
+            ca.MX.sym(name, size)
+            for name, size in (("x", problem.n_x), ("p", problem.n_p), ("w", b - a))
+        )
+        J = entry.fn(x, ca.vertcat(p[:a], w, p[b:]))
+        J = J[0] if isinstance(J, (list, tuple)) else J
+        fn = ca.Function("nbo_J_comm_w", [x, p, w], [J])
+        entry.maps[key] = fn.map("nbo_J_comm_w_map", "serial", n, [0, 1], [])
+    return entry.maps[key]
+
+
 class SequenceScorer:
     """The true cost (docs/model.md, 9: stage costs, Dijkstra D, ECTG) of comm sequences on
     ONE fixed joint trajectory ``x``, many at a time.
@@ -400,7 +420,14 @@ class SequenceScorer:
     option of step k changes only the step-k columns of ``comm_w``, ``link_use`` and
     ``no_path`` in the parameter vector, so p(sequence) = base + sum_k delta_k[option_k]
     and a batch of sequences is one vectorised call of J(x, p). The trajectory's separation
-    penalty (:func:`true_cost`) is the same for every sequence and is added once."""
+    penalty (:func:`true_cost`) is the same for every sequence and is added once.
+
+    In the shared-plan frame (``ProblemStructure.shared_plans``, where N and with it the
+    relay links ``link_use`` grow large) a sequence's J is split as J = J(x, p with the
+    sequence's ``comm_w`` only) + sum_k c_k(option_k): the comm cost c_k of each single
+    decision at the fixed trajectory (J's comm term is a sum over steps, each set by that
+    step's decision alone), evaluated once per option; a batch then varies only ``comm_w``,
+    the rest of p passed once."""
 
     def __init__(
         self,
@@ -426,7 +453,12 @@ class SequenceScorer:
         # only step k's entries of p (``step_of``: the plan step of each comm entry, -1
         # elsewhere), so option o of every step is encoded at once and split by step.
         self.offset = np.cumsum([0] + [len(opts) for opts in self.options[:-1]])
-        self.delta = np.zeros((len(self.base), sum(len(opts) for opts in self.options)))
+        n_options = sum(len(opts) for opts in self.options)
+        #: the shared-plan split (class docstring): delta over comm_w alone, comm costs apart
+        self.split = st.shared_plans
+        rows = slice(*problem.p_groups["comm_w"]) if self.split else slice(None)
+        self.delta = np.zeros((len(self.base[rows]), n_options))
+        self.comm_cost = np.zeros(n_options)
         steps = np.arange(1.0, H + 1.0)
         marker = CommParams(
             np.broadcast_to(steps[:, None, None], (H, N, L + 1)),
@@ -437,10 +469,15 @@ class SequenceScorer:
         for o in range(1, max(len(opts) for opts in self.options)):
             at_o = tuple(opts[o] if o < len(opts) else None for opts in self.options)
             comm = encode_comm(st, agent, at_o, positions, sc.comm_range, paths)
-            delta = problem.pack_params(inputs, comm) - self.base
+            p_o = problem.pack_params(inputs, comm)
+            delta = (p_o - self.base)[rows]
+            if self.split:  # c_k of option o at every step k at once
+                step_comm = np.asarray(problem.cost_terms(self.x, p_o)[1]).ravel()
             for k, opts in enumerate(self.options):
                 if o < len(opts):
-                    self.delta[:, self.offset[k] + o] = np.where(step_of == k, delta, 0.0)
+                    self.delta[:, self.offset[k] + o] = np.where(step_of[rows] == k, delta, 0.0)
+                    if self.split:
+                        self.comm_cost[self.offset[k] + o] = step_comm[k]
         self.n_evaluated = 0
         self.seen: dict[tuple[int, ...], float] = {}
 
@@ -455,7 +492,15 @@ class SequenceScorer:
     def evaluate(self, batch: list[tuple[int, ...]]) -> np.ndarray:
         """Costs of a batch of sequences (index tuples); every result is remembered."""
         todo = [i for i in dict.fromkeys(batch) if i not in self.seen]
-        if todo:
+        if todo and self.split:
+            columns = np.asarray(todo, int).T + self.offset[:, None]  # (H, n)
+            weights = self.delta[:, columns].sum(axis=1)
+            self.n_evaluated += len(todo)
+            belief = _split_objective_map(self.problem, len(todo))(self.x, self.base, weights)
+            costs = np.asarray(belief).ravel() + self.comm_cost[columns].sum(axis=0)
+            costs += self.penalty
+            self.seen.update(zip(todo, costs.tolist(), strict=True))
+        elif todo:
             params = self.params(todo)
             self.n_evaluated += len(todo)
             costs = _objective_map(self.problem, len(todo))(self.x, params) + self.penalty

@@ -250,3 +250,32 @@ def test_a_joint_run_has_no_broadcast_plans(tiny):
     state = start(tiny)
     advance(state)
     assert state.world.plans is None and views(state)[0].plans is None
+
+
+def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
+    """The shared-plan scorer's J (comm_w varied alone, each decision's comm cost added)
+    is the true cost of each sequence at the fixed trajectory."""
+    from nbo_casadi.search import SequenceScorer, true_cost
+
+    sc = _shared(replace(three_uav, **{"planner.beta": 30.0}))
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
+    problem = build_problem(sc, st)
+    rng = np.random.default_rng(5)
+    state = start(sc)
+    advance(state)
+    sense_and_track(state)
+    view = views(state)[0]
+    inputs = PlanInputs(
+        view.uav_states, view.track_means, view.track_covs, view.uav_history,
+        view.track_history, np.eye(N)[0], sc.beta, backup_sides=view.backup_sides,
+        other_plans=shifted_plans(view, sc)[1:],
+    )  # fmt: skip
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (1, H, 2)))
+    scorer = SequenceScorer(problem, inputs, 0, view.step, x)
+    assert scorer.split
+    batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
+    got = scorer.evaluate(batch)
+    want = [true_cost(problem, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
+    assert len({round(w, 6) for w in want}) > 6  # the sequences cost differently
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)

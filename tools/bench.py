@@ -284,7 +284,7 @@ def _quality_summary(items, results) -> dict:
     }
 
 
-def generated(n_uavs: int, n_targets: int):
+def generated(n_uavs: int, n_targets: int, **overrides):
     base = load_scenario(SCENARIOS / "two_uav.yaml").to_dict()
     base["uavs"] = [
         {"x": 150.0 * (j - (n_uavs - 1) / 2), "y": -300.0, "speed": 20.0, "heading_deg": 90.0}
@@ -303,7 +303,7 @@ def generated(n_uavs: int, n_targets: int):
     return parse_scenario(
         base,
         f"gen_{n_uavs}x{n_targets}",
-        {"planner.history": 1, "planner.search": "fast", "steps": 3},
+        {"planner.history": 1, "planner.search": "fast", "steps": 3, **overrides},
     )
 
 
@@ -353,7 +353,7 @@ def team_row(args: tuple) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         os.environ[cc.CACHE_ENV] = cache
         set_compile(True)
-        sc = replace(generated(n, n), steps=steps, **{"planner.coordination": coordination})
+        sc = generated(n, n, steps=steps, **{"planner.coordination": coordination})
         shared = coordination == "shared"
         st = ProblemStructure(
             n, n, sc.horizon, sc.history, own_sensor_only=True, shared_plans=shared

@@ -90,7 +90,12 @@ os.environ.setdefault("NBO_COMPILE", "0")
 from nbo_casadi.backup import recoverable  # noqa: E402
 from nbo_casadi.kinematics import flown_step  # noqa: E402
 from nbo_casadi.loiter import largest_bound  # noqa: E402
-from nbo_casadi.scenario import POLICIES, load_scenario, parse_scenario  # noqa: E402
+from nbo_casadi.scenario import (  # noqa: E402
+    COORDINATIONS,
+    POLICIES,
+    load_scenario,
+    parse_scenario,
+)
 from nbo_casadi.separation import closest_point  # noqa: E402
 from nbo_casadi.simulation import SEPARATION_TOL, SimulationError, run  # noqa: E402
 
@@ -523,12 +528,23 @@ def main(argv=None) -> int:
         help="recoverable (the default): a disturbed world's start that its disks do not "
         "certify is spread until they do; drawn: every start as drawn",
     )
+    ap.add_argument(
+        "--coordination",
+        choices=COORDINATIONS,
+        default="joint",
+        help="planner.coordination of every nbo plan (default joint)",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write every row and the summary here")
     a = ap.parse_args(argv)
     a.world = list(dict.fromkeys(a.world))
     worlds = a.world != ["calm"]  # else the output is the calm tool's, as it ever was
     scenes = stress_scenes(a.scenes, a.seed, a.max_uavs)
+    if a.coordination != "joint":
+        scenes = [
+            (n, {**spec, "planner": {**spec["planner"], "coordination": a.coordination}})
+            for n, spec in scenes
+        ]
     if worlds:
         tasks = [
             (n, spec, p, a.steps, a.horizon, family, d, a.starts)
