@@ -394,10 +394,21 @@ class NBOProblem:
             "link_use": comm.link_use.T,
             "no_path": comm.no_path,
         }
+        if "fixed_links" in self.p_groups:
+            values["fixed_links"] = self._fixed_links(p, comm)
         for name, value in values.items():
             a, b = self.p_groups[name]
             p[a:b] = np.ravel(value, order="F")
         return p
+
+    def _fixed_links(self, p: np.ndarray, comm: CommParams) -> np.ndarray:
+        """(H,) the shared-plan frame's summed length (:func:`link_length`) of each step's
+        used relay links between two other UAVs, at their planned positions (in p)."""
+        s = self.structure
+        positions = self.positions(np.zeros(self.n_x), p)  # the others' nodes from p
+        a, b, n = _fixed_pairs(s.n_uavs, s.n_planned)
+        d2 = np.sum((positions[: s.horizon, a] - positions[: s.horizon, b]) ** 2, axis=-1)
+        return np.sum(comm.link_use[:, n] * link_length(d2), axis=1)
 
     def _pack_inputs(self, inputs: PlanInputs) -> np.ndarray:
         """p with every group but the comm ones filled from ``inputs`` (those left 0)."""
@@ -569,6 +580,13 @@ class NBOProblem:
         return self.rollout(uav_states, controls)
 
 
+@functools.lru_cache(maxsize=8)
+def _fixed_pairs(n_uavs: int, n_planned: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, pair index) of the UAV pairs a < b of which neither is planned."""
+    rows = [(a, b, n) for (a, b), n in pair_index(n_uavs).items() if a >= n_planned]
+    return tuple(np.array(v, int) for v in zip(*rows, strict=True))
+
+
 def link_length(d2):
     """The NLP's link length from d^2: exactly d for d >= eps, (d^2 + eps^2) / (2 eps) below.
 
@@ -578,6 +596,8 @@ def link_length(d2):
     wherever UAVs are at least eps = 1 m apart.
     """
     eps2 = LINK_EPS**2
+    if isinstance(d2, np.ndarray):  # numbers: the same law
+        return np.where(d2 >= eps2, np.sqrt(np.maximum(d2, eps2)), (d2 + eps2) / (2 * LINK_EPS))
     return ca.if_else(d2 >= eps2, ca.sqrt(ca.fmax(d2, eps2)), (d2 + eps2) / (2 * LINK_EPS))
 
 
@@ -638,6 +658,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     }
     if st.shared_plans and N > 1:  # the others' broadcast plans: states at nodes 1..H
         P["plans"] = ca.SX.sym("plans", STATE_SIZE, (N - 1) * H)
+    if st.shared_plans and N > 2:  # each step's length of the relay links between them
+        P["fixed_links"] = ca.SX.sym("fixed_links", H)
     if sc.min_separation > 0:
         P["sides"] = ca.SX.sym("sides", N)
         if st.n_obstacles:
@@ -774,14 +796,14 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             "own": ca.SX.sym("own", 2, H),
             "sense": ca.SX.sym("sense", 1),
             "sel": ca.SX.sym("sel", 2, n_sel),
-            "w": ca.SX.sym("w", N * (L + 1), H),
+            "w": ca.SX.sym("w", L + 1, H),  # each step's booked weight per lag
             "keep": ca.SX.sym("keep", 1 if keep is not None else 0),
             "ends": ca.SX.sym("ends", 2, len(ends) - 1),  # the other UAVs' at node H
         }
         t, e = target_terms(
             b["xi0"], b["P0"], lambda n: b["hist"][:, L + n], lambda j, n: b["own"][:, n - 1],
             b["sense"], [b["sel"][:, k] for k in range(n_sel)],
-            [ca.reshape(b["w"][:, k], N, L + 1) for k in range(H)],
+            [ca.reshape(b["w"][:, k], 1, L + 1) for k in range(H)],
             b["keep"] if keep is not None else None,
             [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(ends) - 1)], None,
             symmetric, 0,
@@ -799,7 +821,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         trace, ectg = mapped(
             P["xi0"], P["P0"], hist if L else ca.SX(2, 0),
             ca.horzcat(*[pos(0, n) for n in range(1, H + 1)]), P["sense"][0],
-            ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0), P["comm_w"],
+            ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0),
+            ca.horzcat(*[ca.sum1(w).T for w in weights]),
             keep if keep is not None else ca.SX(0, 1),
             ca.horzcat(*ends[1:]) if len(ends) > 1 else ca.SX(2, 0),
         )  # fmt: skip
@@ -829,9 +852,14 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     pairs = list(pair_index(N))
     comm = ca.SX.zeros(1, H)
     links = []
+    # the shared-plan frame: the relay links between two other UAVs have lengths fixed by
+    # their plans, summed outside the graph (PlanInputs -> "fixed_links"; N^2 of them)
+    fixed_links = "fixed_links" in P
     for k in range(H):
-        length = 0
+        length = P["fixed_links"][k] if fixed_links else 0
         for n, (a, b) in enumerate(pairs):
+            if fixed_links and min(a, b) >= n_planned:
+                continue
             d2 = ca.sumsqr(pos(a, k) - pos(b, k))
             length += P["link_use"][n, k] * link_length(d2)
             if k >= 1 and min(a, b) < n_planned:  # a link of two fixed plans is no row

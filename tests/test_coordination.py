@@ -143,6 +143,12 @@ def test_the_shared_nlp_is_the_joint_nlp_with_the_others_controls_fixed(separati
             assert a.comm.sum() > 0  # the sequence's messages are booked
             for name in ("trace", "comm", "ectg"):
                 np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-9)
+            # every relay link used, those between the two other UAVs (summed outside the
+            # shared NLP's graph) included
+            relays = CommParams(comm.weights, np.ones_like(comm.link_use), comm.no_path)
+            a = joint.terms(x_joint, joint.pack_params(base, relays))
+            b = shared.terms(x_shared, shared.pack_params(inputs, relays))
+            np.testing.assert_allclose(b.comm, a.comm, rtol=1e-12, atol=1e-9)
             assert b.separation == pytest.approx(a.separation, abs=1e-9)
             assert b.total == pytest.approx(a.total, abs=1e-9)
             if separation:
