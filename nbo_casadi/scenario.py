@@ -24,7 +24,8 @@ Size caps, checked before anything is built (:func:`problem_size`):
   every planned position), ``lifted`` ~0.45 MB x N M H (covariance updates) + 0.03 MB x
   N(N-1)/2 H (relay links). Above :data:`MAX_NLP_BYTES` (2 GiB) the scenario is refused:
   a ``nbo`` planner holds two NLPs (world and agent frame) in each process, and a study
-  runs one process per core.
+  runs one process per core. A ``greedy`` plan, and an ``nbo`` plan with
+  ``planner.coordination: shared``, plans one UAV and is sized as N = 1.
 """
 
 from __future__ import annotations

@@ -285,3 +285,14 @@ def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
     want = [true_cost(problem, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
     assert len({round(w, 6) for w in want}) > 6  # the sequences cost differently
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
+def test_the_size_cap_counts_one_planned_uav_for_shared_plans(two_uav):
+    data = two_uav.to_dict()
+    uavs = [{"x": 150.0 * j, "y": -300.0, "speed": 20.0, "heading_deg": 90.0} for j in range(32)]
+    targets = [{"x": 120.0 * m, "y": 0.0, "vx": 0.0, "vy": 3.0} for m in range(32)]
+    big = {"uavs": uavs, "targets": targets, "n_uavs": 32, "n_targets": 32}
+    with pytest.raises(ValueError, match="GiB to build"):  # 32 planned UAVs: refused
+        replace(two_uav, **big)
+    sc = replace(two_uav, **big, **{"planner.coordination": "shared"})
+    assert sc.n_uavs == 32 and data["planner"]["horizon"] == sc.horizon
