@@ -129,7 +129,7 @@ class ProblemStructure:
         K, other UAVs the plan keeps clear of without planning them (greedy: N - 1), by
         their committed backup disks; only with a minimum separation.
     shared_plans
-        The shared-plan frame (``planner.coordination: shared``, docs/model.md, 9a): UAV 0,
+        The shared-plan frame (``planner.coordination: shared``, docs/model.md, 9b): UAV 0,
         the planning agent, is the only planned UAV (its controls and states the decision)
         and the only booked sensor; UAVs 1..N-1 fly their broadcast plans, whose states at
         nodes 1..H are the parameter ``plans``. Implies ``own_sensor_only``.

@@ -6,7 +6,7 @@ the UAV states of everyone, its own memory) and nothing else, and returns a
 
 - ``nbo``: the Dec-POMDP NBO plan (docs/model.md, 9): joint kinematic
   controls of all UAVs and the agent's own comm sequence; with ``planner.coordination:
-  shared`` (docs/model.md, 9a) the agent's own controls and comm only, against the other
+  shared`` (docs/model.md, 9b) the agent's own controls and comm only, against the other
   UAVs' broadcast plans (:attr:`AgentView.plans`) shifted one step.
 - ``greedy``: no communication; each UAV plans only its own controls (an N = 1 problem over
   its own UAV, blind to the other UAVs' motion except, with a minimum separation, their
@@ -72,7 +72,7 @@ class AgentView:
 
 @dataclass(frozen=True)
 class BroadcastPlan:
-    """What a shared-plan agent broadcasts beside its proposal (docs/model.md, 9a): its
+    """What a shared-plan agent broadcasts beside its proposal (docs/model.md, 9b): its
     planned controls and the states they lead to, in its planner's axes."""
 
     step: int  # the step it was made at
@@ -199,7 +199,7 @@ def nbo_planner(scenario: Scenario) -> Planner:
 
 def shifted_plans(view: AgentView, scenario: Scenario) -> np.ndarray:
     """(N, H, 4) every UAV's plan as a shared-plan agent assumes it at ``view.step``
-    (docs/model.md, 9a): its broadcast controls shifted one step, the last one repeated for
+    (docs/model.md, 9b): its broadcast controls shifted one step, the last one repeated for
     the new last step, flown (clipped law) from its current state; a UAV without a plan
     flies its backup circle, (0, sigma_j phi_b) (sigma_j its committed side, +1 where none
     is committed)."""
@@ -223,7 +223,7 @@ def shifted_plans(view: AgentView, scenario: Scenario) -> np.ndarray:
 
 
 def shared_planner(scenario: Scenario) -> Planner:
-    """Shared-plan NBO (docs/model.md, 9a): each agent plans its own H controls and its own
+    """Shared-plan NBO (docs/model.md, 9b): each agent plans its own H controls and its own
     comm sequence against the other UAVs' broadcast plans, shifted one step
     (:func:`shifted_plans`), which enter its NLP as parameters: the NLP has one UAV's
     controls whatever N is (:attr:`~nbo_casadi.nbo.ProblemStructure.shared_plans`). The plan

@@ -16,7 +16,7 @@ and its planner memory; the only way tracking data crosses agents is :func:`deli
 every agent knows of every UAV is in :class:`World`: the states and, with a minimum
 separation, the committed backup sides and this step's proposals (the free safety
 broadcast), and with ``planner.coordination: shared`` every agent's last plan (the same free
-broadcast, docs/model.md, 9a). A wind-aware planner reads its view in the air mass of the mean wind
+broadcast, docs/model.md, 9b). A wind-aware planner reads its view in the air mass of the mean wind
 (:func:`nbo_casadi.wind.air_view`), and the backup protocol runs in the same axes.
 """
 

@@ -1,4 +1,4 @@
-"""planner.coordination: the shared-plan NLP against the joint one (docs/model.md, 9a)."""
+"""planner.coordination: the shared-plan NLP against the joint one (docs/model.md, 9b)."""
 
 from dataclasses import replace as dc_replace
 
