@@ -129,6 +129,11 @@ class ProblemStructure:
     n_obstacles
         K, other UAVs the plan keeps clear of without planning them (greedy: N - 1), by
         their committed backup disks; only with a minimum separation.
+    shared_plans
+        The shared-plan frame (``planner.coordination: shared``, docs/model.md, 9b): UAV 0,
+        the planning agent, is the only planned UAV (its controls and states the decision)
+        and the only booked sensor; UAVs 1..N-1 fly their broadcast plans, whose states at
+        nodes 1..H are the parameter ``plans``. Implies ``own_sensor_only``.
     """
 
     n_uavs: int
@@ -144,10 +149,22 @@ class ProblemStructure:
     # other UAVs the plan keeps s away from without planning them (greedy: K = N - 1): their
     # committed backup disks; only with a min_separation > 0
     n_obstacles: int = 0
+    # True: only UAV 0 is planned; the others' planned states are parameters (``plans``)
+    shared_plans: bool = False
 
     @property
     def n_pairs(self) -> int:
         return self.n_uavs * (self.n_uavs - 1) // 2
+
+    def __post_init__(self):
+        if self.shared_plans and not self.own_sensor_only:
+            raise ValueError("the shared-plan frame books the agent's own sensor only")
+
+    @property
+    def n_planned(self) -> int:
+        """The UAVs whose controls and states are decision variables: 1 in the shared-plan
+        frame, else all N."""
+        return 1 if self.shared_plans else self.n_uavs
 
 
 @dataclass(frozen=True)
@@ -169,6 +186,9 @@ class PlanInputs:
     # the share of a message's update the plan books (Scenario.booked_share: 1 - p when the
     # planner knows the loss probability p); a parameter of NLPs built for a lossy network
     booked_share: float = 1.0
+    # the shared-plan frame (ProblemStructure.shared_plans): the other UAVs' planned states
+    # at nodes 1..H, (N - 1, H, 4), in the frame's order (UAV 1 first)
+    other_plans: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -315,43 +335,51 @@ class NBOProblem:
 
     # ----- decision-vector helpers -------------------------------------------------------
     def controls(self, x: np.ndarray) -> np.ndarray:
-        """(N, H, 2) controls from a decision vector."""
+        """(N, H, 2) controls of the planned UAVs from a decision vector (N = 1 in the
+        shared-plan frame)."""
         s = self.structure
         return np.stack(
             [
                 np.asarray(x[slice(*self.x_groups[f"controls[{j}]"])]).reshape(
                     s.horizon, CONTROL_SIZE
                 )
-                for j in range(s.n_uavs)
+                for j in range(s.n_planned)
             ]
         )
 
     def states(self, x: np.ndarray) -> np.ndarray:
-        """(N, H, 4) shooting states (nodes 1..H) from a decision vector."""
+        """(N, H, 4) shooting states (nodes 1..H) of the planned UAVs from a decision vector
+        (N = 1 in the shared-plan frame)."""
         s = self.structure
         return np.stack(
             [
                 np.asarray(x[slice(*self.x_groups[f"states[{j}]"])]).reshape(s.horizon, STATE_SIZE)
-                for j in range(s.n_uavs)
+                for j in range(s.n_planned)
             ]
         )
 
     def pack_x(self, controls: np.ndarray, states: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`controls` / :meth:`states`."""
         x = np.zeros(self.n_x)
-        for j in range(self.structure.n_uavs):
+        for j in range(self.structure.n_planned):
             x[slice(*self.x_groups[f"controls[{j}]"])] = np.ravel(controls[j])
             x[slice(*self.x_groups[f"states[{j}]"])] = np.ravel(states[j])
         return x
 
     def positions(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(H+1, N, 2) UAV positions at plan nodes 0..H: node 0 from s0 in p, nodes 1..H
-        from the shooting states in x (read off the layout; :attr:`node_positions` is the
-        same as a CasADi function of (x, p))."""
+        from the shooting states in x, and the other UAVs' from ``plans`` in p in the
+        shared-plan frame (read off the layout; :attr:`node_positions` is the same as a
+        CasADi function of (x, p))."""
         s = self.structure
         a, b = self.p_groups["s0"]
         s0 = np.asarray(p[a:b], float).reshape(s.n_uavs, STATE_SIZE)
-        return np.concatenate([s0[None, :, :2], self.states(x)[:, :, :2].transpose(1, 0, 2)])
+        planned = self.states(x)[:, :, :2]
+        if "plans" in self.p_groups:
+            a, b = self.p_groups["plans"]
+            others = np.asarray(p[a:b], float).reshape(s.n_uavs - 1, s.horizon, STATE_SIZE)
+            planned = np.concatenate([planned, others[:, :, :2]])
+        return np.concatenate([s0[None, :, :2], planned.transpose(1, 0, 2)])
 
     # ----- parameters --------------------------------------------------------------------
     def pack_params(self, inputs: PlanInputs, comm: CommParams) -> np.ndarray:
@@ -367,10 +395,21 @@ class NBOProblem:
             "link_use": comm.link_use.T,
             "no_path": comm.no_path,
         }
+        if "fixed_links" in self.p_groups:
+            values["fixed_links"] = self._fixed_links(p, comm)
         for name, value in values.items():
             a, b = self.p_groups[name]
             p[a:b] = np.ravel(value, order="F")
         return p
+
+    def _fixed_links(self, p: np.ndarray, comm: CommParams) -> np.ndarray:
+        """(H,) the shared-plan frame's summed length (:func:`link_length`) of each step's
+        used relay links between two other UAVs, at their planned positions (in p)."""
+        s = self.structure
+        positions = self.positions(np.zeros(self.n_x), p)  # the others' nodes from p
+        a, b, n = _fixed_pairs(s.n_uavs, s.n_planned)
+        d2 = np.sum((positions[: s.horizon, a] - positions[: s.horizon, b]) ** 2, axis=-1)
+        return np.sum(comm.link_use[:, n] * link_length(d2), axis=1)
 
     def _pack_inputs(self, inputs: PlanInputs) -> np.ndarray:
         """p with every group but the comm ones filled from ``inputs`` (those left 0)."""
@@ -395,9 +434,14 @@ class NBOProblem:
             if inputs.obstacle_sides is None
             else np.asarray(inputs.obstacle_sides, float),
             "keep": np.array([inputs.booked_share]),
+            "plans": None
+            if inputs.other_plans is None
+            else np.asarray(inputs.other_plans, float).reshape(-1, STATE_SIZE).T,
         }
         p = np.zeros(self.n_p)
         for name, (a, b) in self.p_groups.items():
+            if name == "plans" and values[name] is None:
+                raise ValueError("a shared-plan problem needs PlanInputs.other_plans")
             if name in values:
                 p[a:b] = np.ravel(values[name], order="F")
         return p
@@ -513,11 +557,13 @@ class NBOProblem:
 
     # ----- initial guesses ---------------------------------------------------------------
     def rollout(self, uav_states: np.ndarray, controls: np.ndarray) -> np.ndarray:
-        """Decision vector whose states follow ``controls`` from ``uav_states`` (clipped law)."""
+        """Decision vector whose states follow ``controls`` from ``uav_states`` (clipped law);
+        the planned UAVs' (the first of ``uav_states`` in the shared-plan frame)."""
         sc = self.scenario
+        n = self.structure.n_planned
         controls = np.clip(controls, [-sc.f_max, -sc.phi_max], [sc.f_max, sc.phi_max])
-        states = np.zeros((self.structure.n_uavs, self.structure.horizon, STATE_SIZE))
-        for j, s in enumerate(np.asarray(uav_states, float)):
+        states = np.zeros((n, self.structure.horizon, STATE_SIZE))
+        for j, s in enumerate(np.asarray(uav_states, float)[:n]):
             for k in range(self.structure.horizon):
                 s = uav_step_clipped(s, controls[j, k], sc.T, sc.g, sc.v_min, sc.v_max)
                 states[j, k] = s
@@ -528,11 +574,18 @@ class NBOProblem:
         flight when there is none."""
         s = self.structure
         if previous is None:
-            controls = np.zeros((s.n_uavs, s.horizon, CONTROL_SIZE))
+            controls = np.zeros((s.n_planned, s.horizon, CONTROL_SIZE))
         else:
             old = self.controls(previous)
             controls = np.concatenate([old[:, 1:], old[:, -1:]], axis=1)
         return self.rollout(uav_states, controls)
+
+
+@functools.lru_cache(maxsize=8)
+def _fixed_pairs(n_uavs: int, n_planned: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, pair index) of the UAV pairs a < b of which neither is planned."""
+    rows = [(a, b, n) for (a, b), n in pair_index(n_uavs).items() if a >= n_planned]
+    return tuple(np.array(v, int) for v in zip(*rows, strict=True))
 
 
 def link_length(d2):
@@ -544,6 +597,8 @@ def link_length(d2):
     wherever UAVs are at least eps = 1 m apart.
     """
     eps2 = LINK_EPS**2
+    if isinstance(d2, np.ndarray):  # numbers: the same law
+        return np.where(d2 >= eps2, np.sqrt(np.maximum(d2, eps2)), (d2 + eps2) / (2 * LINK_EPS))
     return ca.if_else(d2 >= eps2, ca.sqrt(ca.fmax(d2, eps2)), (d2 + eps2) / (2 * LINK_EPS))
 
 
@@ -559,6 +614,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     one_solver_thread()
     sc, st = scenario, structure
     N, M, H, L = st.n_uavs, st.n_targets, st.horizon, st.history
+    n_planned = st.n_planned
     F, Q = cv_model(sc.T, sc.q_tilde)
 
     def R(target_xy, uav_xy):
@@ -583,10 +639,10 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         return information_reduction(pd, sc.gate_probability, n)
 
     # decision variables, grouped per UAV
-    U = [ca.SX.sym(f"u{j}", CONTROL_SIZE, H) for j in range(N)]
-    X = [ca.SX.sym(f"s{j}", STATE_SIZE, H) for j in range(N)]
-    x_parts = [(f"controls[{j}]", U[j]) for j in range(N)] + [
-        (f"states[{j}]", X[j]) for j in range(N)
+    U = [ca.SX.sym(f"u{j}", CONTROL_SIZE, H) for j in range(n_planned)]
+    X = [ca.SX.sym(f"s{j}", STATE_SIZE, H) for j in range(n_planned)]
+    x_parts = [(f"controls[{j}]", U[j]) for j in range(n_planned)] + [
+        (f"states[{j}]", X[j]) for j in range(n_planned)
     ]
     # parameters
     P = {
@@ -601,6 +657,10 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "no_path": ca.SX.sym("no_path", H),
         "beta": ca.SX.sym("beta"),
     }
+    if st.shared_plans and N > 1:  # the others' broadcast plans: states at nodes 1..H
+        P["plans"] = ca.SX.sym("plans", STATE_SIZE, (N - 1) * H)
+    if st.shared_plans and N > 2:  # each step's length of the relay links between them
+        P["fixed_links"] = ca.SX.sym("fixed_links", H)
     if sc.min_separation > 0:
         P["sides"] = ca.SX.sym("sides", N)
         if st.n_obstacles:
@@ -608,7 +668,11 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             P["obstacle_sides"] = ca.SX.sym("obstacle_sides", st.n_obstacles)
 
     def state(j, n):  # UAV j at plan node n >= 0
-        return P["s0"][:, j] if n == 0 else X[j][:, n - 1]
+        if n == 0:
+            return P["s0"][:, j]
+        if j >= n_planned:  # shared-plan frame: another UAV's broadcast plan
+            return P["plans"][:, (j - 1) * H + n - 1]
+        return X[j][:, n - 1]
 
     def pos(j, n):  # UAV j position at node n; n < 0 is known history
         return P["hist_pos"][:, (L + n) * N + j] if n < 0 else state(j, n)[0:2]
@@ -616,7 +680,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     # multiple-shooting defects: X_j[:, k] = f(state(j, k), U_j[:, k])
     defects = [
         X[j][:, k] - uav_step(state(j, k), U[j][:, k], sc.T, sc.g)
-        for j in range(N)
+        for j in range(n_planned)
         for k in range(H)
     ]
 
@@ -632,57 +696,138 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         P["keep"] = ca.SX.sym("keep")
     booked_in_stages = max(H - delay, 0)  # messages of plan steps 0 .. this - 1
 
+    sensors = [0] if st.own_sensor_only else list(range(N))  # the booked sensors
+
+    def target_terms(
+        xi0, P0, hist_xy, sensor_xy, sense, sel_pos, weights, keep, ends, counted, lift, m
+    ):
+        """One target's stage traces Tr P+_{m,k+1} (k = 0..H-1) and cost-to-go: ``hist_xy(n)``
+        its filtered position at history step n < 0, ``sensor_xy(j, n)`` booked sensor j's
+        position at node n, ``sel_pos`` each step's message-sender position, ``ends`` the
+        UAVs counted by the cost-to-go at node H."""
+        xi = [xi0]
+        for _ in range(H):
+            xi.append(ca.mtimes(F, xi[-1]))
+
+        def target_xy(n):
+            return hist_xy(n) if n < 0 else xi[n][0:2]
+
+        def message(Pm, sent, name):
+            """(1 - p) of the update by the message of plan step ``sent``."""
+            w = weights[sent]
+            booked = ca.sum1(ca.sum2(w))
+            if keep is not None:
+                booked = keep * booked
+            sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
+            Rm = R(sel_tgt, sel_pos[sent])
+            booked = booked * booked_share_of(Pm, Rm, sel_tgt, sel_pos[sent])
+            return lift(covariance_update(Pm, Rm, booked), name)
+
+        # every covariance is rebuilt from its upper triangle: the lower entries would
+        # repeat the upper ones' arithmetic in the graph and in its derivatives
+        Pm = _symmetric(ca.reshape(P0, 4, 4))
+        traces = []
+        for k in range(H):
+            Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
+            for j in sensors:
+                at = (target_xy(k + 1), sensor_xy(j, k + 1))
+                Rm = R(*at)
+                Pm = covariance_update(Pm, Rm, sense[j] * booked_share_of(Pm, Rm, *at))
+                Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
+            sent = k - delay  # the plan step whose message arrives at node k + 1
+            if sent >= 0:
+                Pm = message(Pm, sent, f"P[{m}].message[{sent}]")
+            traces.append(ca.trace(Pm))
+        ectg = 0
+        if sc.ectg != "none":  # what the end of the horizon leaves behind
+            for sent in range(booked_in_stages, H):  # arriving after the horizon
+                Pm = message(Pm, sent, f"P[{m}].late_message[{sent}]")
+            ectg = travel_ectg(
+                Pm, xi[H][0:2], ends, sc.v_max, sc.T, sc.q_tilde, sc.ectg_weight, counted
+            )
+        return traces, ectg
+
+    n_sel = H if sc.ectg != "none" else booked_in_stages  # plan steps whose message is booked
+    keep = P.get("keep")
+    ends = [pos(j, H) for j in range(N)]
+    counted = P["sense"] if sc.ectg == "own" else None
+    if sc.ectg == "own" and st.own_sensor_only:
+        ends, counted = ends[:1], None  # the agent frame books UAV 0 alone
+
+    def message_positions(lift, senders=range(N)):
+        sel_pos = []
+        for k, w in enumerate(weights[:n_sel]):
+            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in senders for lag in range(L + 1))
+            if not len(senders):  # one UAV: no message to book
+                pos_k = ca.SX.zeros(2, 1)
+            sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
+        return sel_pos
+
     def belief(lift):
         traces = ca.SX.zeros(M, H)
         ectg = ca.SX.zeros(M, 1)
-        sel_pos = []
-        for k, w in enumerate(weights[: H if sc.ectg != "none" else booked_in_stages]):
-            pos_k = sum(w[g, lag] * pos(g, k - lag) for g in range(N) for lag in range(L + 1))
-            sel_pos.append(lift(pos_k, f"msg_pos[{k}]"))
+        sel_pos = message_positions(lift)
         for m in range(M):
-            xi = [P["xi0"][:, m]]
-            for _ in range(H):
-                xi.append(ca.mtimes(F, xi[-1]))
 
-            def target_xy(n, m=m, xi=xi):
-                return P["hist_xi"][:, (L + n) * M + m] if n < 0 else xi[n][0:2]
+            def hist_xy(n, m=m):
+                return P["hist_xi"][:, (L + n) * M + m]
 
-            def message(Pm, sent, name, target_xy=target_xy):
-                """(1 - p) of the update by the message of plan step ``sent``."""
-                w = weights[sent]
-                booked = ca.sum1(ca.sum2(w))
-                if "keep" in P:
-                    booked = P["keep"] * booked
-                sel_tgt = sum(ca.sum1(w[:, lag]) * target_xy(sent - lag) for lag in range(L + 1))
-                Rm = R(sel_tgt, sel_pos[sent])
-                booked = booked * booked_share_of(Pm, Rm, sel_tgt, sel_pos[sent])
-                return lift(covariance_update(Pm, Rm, booked), name)
-
-            # every covariance is rebuilt from its upper triangle: the lower entries would
-            # repeat the upper ones' arithmetic in the graph and in its derivatives
-            Pm = _symmetric(ca.reshape(P["P0"][:, m], 4, 4))
+            t, e = target_terms(
+                P["xi0"][:, m], P["P0"][:, m], hist_xy, pos, P["sense"], sel_pos, weights,
+                keep, ends, counted, lift, m,
+            )  # fmt: skip
             for k in range(H):
-                Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
-                for j in [0] if st.own_sensor_only else range(N):
-                    at = (target_xy(k + 1), pos(j, k + 1))
-                    Rm = R(*at)
-                    Pm = covariance_update(Pm, Rm, P["sense"][j] * booked_share_of(Pm, Rm, *at))
-                    Pm = lift(Pm, f"P[{m}].sensor{j}[{k}]")
-                sent = k - delay  # the plan step whose message arrives at node k + 1
-                if sent >= 0:
-                    Pm = message(Pm, sent, f"P[{m}].message[{sent}]")
-                traces[m, k] = ca.trace(Pm)
-            if sc.ectg != "none":  # what the end of the horizon leaves behind
-                for sent in range(booked_in_stages, H):  # arriving after the horizon
-                    Pm = message(Pm, sent, f"P[{m}].late_message[{sent}]")
-                ends = [pos(j, H) for j in range(N)]
-                counted = P["sense"] if sc.ectg == "own" else None
-                if sc.ectg == "own" and st.own_sensor_only:
-                    ends, counted = ends[:1], None  # the agent frame books UAV 0 alone
-                ectg[m] = travel_ectg(
-                    Pm, xi[H][0:2], ends, sc.v_max, sc.T, sc.q_tilde, sc.ectg_weight, counted
-                )
+                traces[m, k] = t[k]
+            if sc.ectg != "none":
+                ectg[m] = e
         return traces, ectg
+
+    def mapped_belief():
+        """:func:`belief` with one target's recursion a CasADi function, mapped over the M
+        targets and called once: its code and its derivatives' are generated once, not M
+        times (the shared-plan frame; booked sensor: UAV 0 alone)."""
+
+        def symmetric(value, name):
+            return _unvech(_vech(value), value.shape)
+
+        b = {
+            "xi0": ca.SX.sym("xi0", 4),
+            "P0": ca.SX.sym("P0", 16),
+            "hist": ca.SX.sym("hist", 2, L),
+            "own": ca.SX.sym("own", 2, H),
+            "sense": ca.SX.sym("sense", 1),
+            "sel": ca.SX.sym("sel", 2, n_sel),
+            "w": ca.SX.sym("w", L + 1, H),  # each step's booked weight per lag
+            "keep": ca.SX.sym("keep", 1 if keep is not None else 0),
+            "ends": ca.SX.sym("ends", 2, len(ends) - 1),  # the other UAVs' at node H
+        }
+        t, e = target_terms(
+            b["xi0"], b["P0"], lambda n: b["hist"][:, L + n], lambda j, n: b["own"][:, n - 1],
+            b["sense"], [b["sel"][:, k] for k in range(n_sel)],
+            [ca.reshape(b["w"][:, k], 1, L + 1) for k in range(H)],
+            b["keep"] if keep is not None else None,
+            [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(ends) - 1)], None,
+            symmetric, 0,
+        )  # fmt: skip
+        block = ca.Function(
+            "nbo_target", list(b.values()), [ca.vertcat(*t), e], list(b), ["trace", "ectg"],
+            {"never_inline": True},
+        )  # fmt: skip
+        mapped = block.map("nbo_targets", "serial", M, [], [], {"never_inline": True})
+        # the agent (UAV 0) sends, never receives, its own messages: the senders' positions
+        # are the other UAVs', parameters, and the block's one input that moves with x is
+        # its own path
+        sel_pos = message_positions(symmetric, senders=range(1, N))
+        hist = ca.horzcat(*[P["hist_xi"][:, c * M + m] for m in range(M) for c in range(L)])
+        trace, ectg = mapped(
+            P["xi0"], P["P0"], hist if L else ca.SX(2, 0),
+            ca.horzcat(*[pos(0, n) for n in range(1, H + 1)]), P["sense"][0],
+            ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0),
+            ca.horzcat(*[ca.sum1(w).T for w in weights]),
+            keep if keep is not None else ca.SX(0, 1),
+            ca.horzcat(*ends[1:]) if len(ends) > 1 else ca.SX(2, 0),
+        )  # fmt: skip
+        return trace.T, ectg.T
 
     nested_at: list[ca.SX] = []  # each lift point's value as a function of (x, p)
 
@@ -690,7 +835,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         nested_at.append(_vech(value))
         return _unvech(nested_at[-1], value.shape)
 
-    traces, ectg = belief(at)  # nested: the cost as a function of (x, p)
+    mapped = _mapped(sc, st)
+    # nested: the cost as a function of (x, p)
+    traces, ectg = mapped_belief() if mapped else belief(at)
     lifted_vars: list[ca.SX] = []  # z, one block per lift point
     lifted_at: list[ca.SX] = []  # its defining value in terms of x, p and earlier blocks
 
@@ -706,12 +853,17 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     pairs = list(pair_index(N))
     comm = ca.SX.zeros(1, H)
     links = []
+    # the shared-plan frame: the relay links between two other UAVs have lengths fixed by
+    # their plans, summed outside the graph (PlanInputs -> "fixed_links"; N^2 of them)
+    fixed_links = "fixed_links" in P
     for k in range(H):
-        length = 0
+        length = P["fixed_links"][k] if fixed_links else 0
         for n, (a, b) in enumerate(pairs):
+            if fixed_links and min(a, b) >= n_planned:
+                continue
             d2 = ca.sumsqr(pos(a, k) - pos(b, k))
             length += P["link_use"][n, k] * link_length(d2)
-            if k >= 1:
+            if k >= 1 and min(a, b) < n_planned:  # a link of two fixed plans is no row
                 links.append(P["link_use"][n, k] * (d2 / sc.comm_range**2 - 1.0))
         comm[0, k] = P["beta"] * sc.alpha * (length + P["no_path"][k] * sc.no_path_cost)
 
@@ -744,7 +896,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         + ([("separation_slack", sep.slack)] if sep.slack.numel() else [])
     )
     p_groups = groups(P.items())
-    n_dyn, n_links = STATE_SIZE * N * H, len(links)
+    n_dyn, n_links = STATE_SIZE * n_planned * H, len(links)
     g_groups = {"dynamics": (0, n_dyn), "link_length": (n_dyn, n_dyn + n_links)}
     if lifted:
         g_groups["lifted"] = (n_dyn + n_links, g.numel() - sep.rows.numel())
@@ -753,7 +905,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     n_all = x.numel() + z.numel() + sep.slack.numel()
     lbx, ubx = np.full(n_all, -np.inf), np.full(n_all, np.inf)
-    for j in range(N):
+    for j in range(n_planned):
         a, b = x_groups[f"controls[{j}]"]
         lbx[a:b] = np.tile([-sc.f_max, -sc.phi_max], H)
         ubx[a:b] = np.tile([sc.f_max, sc.phi_max], H)
@@ -838,11 +990,21 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     """Whether the NLP uses the lifted formulation (``solver.formulation``; ``auto``: lifted
     from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
-    and solve faster nested)."""
+    and solve faster nested). The shared-plan frame is nested under ``auto``: its targets'
+    recursions are one mapped block (:func:`_mapped`), each dense in the one planned UAV."""
     choice = scenario.solver_formulation
     if choice == "auto":
+        if structure.shared_plans:
+            return False
         return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"
+
+
+def _mapped(scenario: Scenario, structure: ProblemStructure) -> bool:
+    """Whether one target's belief recursion is a CasADi function mapped over the targets
+    (the nested shared-plan frame): the generated code then holds one block and its
+    derivatives once, whatever M is, instead of M unrolled copies."""
+    return structure.shared_plans and not _lifted(scenario, structure)
 
 
 _VECH = [(i, j) for j in range(4) for i in range(j + 1)]  # upper triangle, column-major

@@ -24,7 +24,8 @@ Size caps, checked before anything is built (:func:`problem_size`):
   every planned position), ``lifted`` ~0.45 MB x N M H (covariance updates) + 0.03 MB x
   N(N-1)/2 H (relay links). Above :data:`MAX_NLP_BYTES` (2 GiB) the scenario is refused:
   a ``nbo`` planner holds two NLPs (world and agent frame) in each process, and a study
-  runs one process per core.
+  runs one process per core. A ``greedy`` plan, and an ``nbo`` plan with
+  ``planner.coordination: shared``, plans one UAV and is sized as N = 1.
 """
 
 from __future__ import annotations
@@ -122,6 +123,7 @@ POLICIES = ("nbo", "greedy", "fixed", "centralized")
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
 ASSOCIATIONS = ("gnn", "jpda")  # nbo_casadi.tracker: gnn_associate | jpda_fuse
+COORDINATIONS = ("joint", "shared")  # nbo_casadi.policies: what an nbo agent plans
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
 DYNAMICS = ("kinematic", "jsbsim")  # nbo_casadi.simulation.fly
 AIRCRAFT = ("aerosonde",)  # nbo_casadi.flight.fdm.AIRCRAFT
@@ -168,6 +170,12 @@ class Scenario:
     max_solves: int = key(
         "planner.max_solves", int, 2, "NLPs the fast search solves per decision at most",
         bounds=(1, 1000),
+    )  # fmt: skip
+    coordination: str = key(
+        "planner.coordination", str, "joint",
+        "what an nbo agent plans: joint (every UAV's controls), shared (its own, against the "
+        "others' broadcast plans)",
+        choices=COORDINATIONS, model=True,
     )  # fmt: skip
     ectg: str = key(
         "planner.ectg", str, "team",
@@ -650,7 +658,17 @@ def problem_size(
     }
 
 
-def _check_size(source: str, policy: str, search: str, N: int, M: int, H: int, L: int, form):
+def _check_size(
+    source: str,
+    policy: str,
+    search: str,
+    N: int,
+    M: int,
+    H: int,
+    L: int,
+    form,
+    coordination: str = "joint",
+):
     """Refuse a problem whose candidate count or NLP would not fit (module docstring)."""
     if policy == "nbo" and search == "exhaustive":
         count = exhaustive_candidates(N, H, L)
@@ -663,7 +681,10 @@ def _check_size(source: str, policy: str, search: str, N: int, M: int, H: int, L
                 f"NLPs per decision (cap {MAX_EXHAUSTIVE_CANDIDATES:.0e}): use "
                 "planner.search: fast, or a smaller H or L",
             )
-    n_uavs = 1 if policy == "greedy" else N  # a greedy agent plans its own UAV only
+    # a greedy agent plans its own UAV only, and so does a shared-plan one (the others' plans
+    # are parameters; its sensor alone is booked)
+    own_only = policy == "greedy" or (policy == "nbo" and coordination == "shared")
+    n_uavs = 1 if own_only else N
     size = problem_size(n_uavs, M, H, L, form)
     if size["memory_bytes"] > MAX_NLP_BYTES:
         gib = 1024**3
@@ -780,6 +801,7 @@ def parse_scenario(
         resolved["planner.horizon"],
         resolved["planner.history"],
         resolved["solver.formulation"],
+        resolved["planner.coordination"],
     )
 
     raw: dict[str, Any] = {}
@@ -856,6 +878,7 @@ def replace(scenario: Scenario, **overrides: Any) -> Scenario:
 
 
 __all__ = [
+    "COORDINATIONS",
     "ECTG_MODES",
     "KEYS",
     "MAX_EXHAUSTIVE_CANDIDATES",
