@@ -303,12 +303,36 @@ def octave():
     )
 
 
-@pytest.mark.parametrize("objective", OBJECTIVES)
-@pytest.mark.parametrize(
-    "scene, step, agent, kind",
-    OCTAVE_CASES,
-    ids=[f"{sc}-s{step}a{agent}-{kind}" for sc, step, agent, kind in OCTAVE_CASES],
-)
+# the cases of each objective: the shipped one (the ECTG) on nearly all, the paper's Eq. 6
+# and the objectives that extend it (late messages, a sensor that misses, clutter) on the
+# cases that exercise them most (messages every step, the oldest allowed ones, a relay)
+OTHER_CASES = {
+    "eq6": [("two_uav", 2, 1, k) for k in ("silent", "every_step", "lagged")]
+    + [("three_uav_relay", 1, 0, "relay_every_step")],
+    # the shipped objective: every comm pattern at the later snapshot, messages every step
+    # at the earlier one, and both relays
+    "ectg-team": [
+        ("two_uav", 1, 0, "every_step"),
+        *[("two_uav", 2, 1, k) for k in ("silent", "one_message", "every_step", "lagged")],
+        ("three_uav_relay", 1, 0, "relay_every_step"),
+        ("three_uav_relay", 1, 0, "relay_lagged"),
+    ],
+    "ectg-team-late": [("two_uav", 2, 1, "every_step"), ("three_uav_relay", 1, 0, "relay_lagged")],
+    "ectg-team-pd": [("two_uav", 2, 1, "lagged")],
+    "ectg-team-clutter": [("two_uav", 2, 1, "every_step")],
+}
+OCTAVE_GRID = [
+    pytest.param(
+        objective.values[0],
+        *case,
+        id=f"{objective.id}:{case[0]}-s{case[1]}a{case[2]}-{case[3]}",
+    )
+    for objective in OBJECTIVES
+    for case in OTHER_CASES.get(objective.id, OCTAVE_CASES)
+]
+
+
+@pytest.mark.parametrize("objective, scene, step, agent, kind", OCTAVE_GRID)
 def test_octave_fmincon_agrees(octave, request, objective, scene, step, agent, kind):
     sc, snap = _octave_snapshot(request, scene, objective, step, agent)
     st = structure_of(sc)

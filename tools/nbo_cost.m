@@ -80,7 +80,11 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
       for j = 1:N
         if d.sense(j)
           txy = xi(k + 1, 1:2);  uxy = uav_xy (traj, d, j, k);  R = sensor_cov (txy, uxy, d);
-          P = P - share_of (P, R, txy, uxy, d) * (P - kupdate (P, R, Hm));
+          if d.pd_booked
+            P = P - share_of (P, R, txy, uxy, d) * (P - kupdate (P, R, Hm));
+          else                          % a sensor that sees everything: the whole update
+            P = kupdate (P, R, Hm);
+          end
         end
       end
       sent = k - d.delay;               % the plan step whose message arrives now
@@ -121,7 +125,11 @@ function P = booked (P, sent, m, xi, traj, lengths, d, Hm)
     end
     uxy = uav_xy (traj, d, g, n);  R = sensor_cov (txy, uxy, d);
     Pu = kupdate (P, R, Hm);
-    P = P - d.keep * share_of (P, R, txy, uxy, d) * (P - Pu);   % expected: arrival, detection
+    if d.pd_booked                      % expected: arrival, detection
+      P = P - d.keep * share_of (P, R, txy, uxy, d) * (P - Pu);
+    else                                % expected over arrival
+      P = P - d.keep * (P - Pu);
+    end
   end
 end
 
