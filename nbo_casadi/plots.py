@@ -31,16 +31,8 @@ def _headings(ax, x, y, theta, color, length: float, width: float) -> None:
     )
 
 
-def plot_trajectories(
-    step_log: Sequence[dict], path: str | Path, title: str = "", arrow_every: int = 3, ax=None
-) -> Path:
-    """Draw targets (circles) and UAVs (curves + heading arrows) from a run's step log."""
-    uavs = np.array([s["uavs"] for s in step_log])  # (K, N, 4)
-    targets = np.array([s["targets"] for s in step_log])  # (K, M, 4)
-    own = ax is None
-    if own:
-        fig, ax = plt.subplots(figsize=(6.4, 6.4))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+def plot_target_paths(ax, targets: np.ndarray) -> None:
+    """Each target's positions over a run, (K, M, >= 2), as small open circles."""
     for m in range(targets.shape[1]):
         ax.plot(
             targets[:, m, 0],
@@ -51,6 +43,19 @@ def plot_trajectories(
             color="k",
             label="targets" if m == 0 else None,
         )
+
+
+def plot_trajectories(
+    step_log: Sequence[dict], path: str | Path, title: str = "", arrow_every: int = 3, ax=None
+) -> Path:
+    """Draw targets (circles) and UAVs (curves + heading arrows) from a run's step log."""
+    uavs = np.array([s["uavs"] for s in step_log])  # (K, N, 4)
+    targets = np.array([s["targets"] for s in step_log])  # (K, M, 4)
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    plot_target_paths(ax, targets)
     for j in range(uavs.shape[1]):
         c = colors[j % len(colors)]
         x, y, th = uavs[:, j, 0], uavs[:, j, 1], uavs[:, j, 3]

@@ -83,3 +83,18 @@ def skip_or_fail(why: str | None, env: str, hint: str = "") -> None:
     if os.environ.get(env) == "1":
         pytest.fail(f"{why}, but {env}=1 says it is installed")
     pytest.skip(f"{why}{hint}")
+
+
+def stone_soup(module: str = "stonesoup"):
+    """A Stone Soup module, or the test skips (fails with NBO_REQUIRE_STONESOUP=1: .ci/run
+    sets it, the test extra installs Stone Soup)."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        skip_or_fail(
+            f"Stone Soup cannot be imported ({exc})",
+            "NBO_REQUIRE_STONESOUP",
+            "; pip install -e '.[test]' installs it",
+        )

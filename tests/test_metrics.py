@@ -14,7 +14,7 @@ from nbo_casadi.metrics import assignment, gospa, ospa
 from nbo_casadi.scenario import replace
 from nbo_casadi.simulation import run
 
-from .conftest import skip_or_fail
+from .conftest import stone_soup
 
 
 def test_the_assignment_is_the_cheapest_permutation():
@@ -93,16 +93,8 @@ def test_ospa_at_p_2_assigns_by_the_squared_distances():
 
 
 def _stone_soup_ospametric():
-    """Stone Soup's OSPA module (skip_or_fail: NBO_REQUIRE_STONESOUP)."""
-    try:
-        from stonesoup.metricgenerator import ospametric
-    except ImportError as exc:
-        skip_or_fail(
-            f"Stone Soup cannot be imported ({exc})",
-            "NBO_REQUIRE_STONESOUP",
-            "; pip install -e '.[test]' installs it",
-        )
-    return ospametric
+    """Stone Soup's OSPA module (conftest.stone_soup)."""
+    return stone_soup("stonesoup.metricgenerator.ospametric")
 
 
 def test_against_stone_soup():

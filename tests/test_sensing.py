@@ -28,7 +28,7 @@ from nbo_casadi.tracker import (
     mahalanobis2,
 )
 
-from .conftest import SCENARIOS, load_tool, skip_or_fail
+from .conftest import SCENARIOS, load_tool, stone_soup
 
 
 def scene(name="two_uav", **keys):
@@ -375,15 +375,8 @@ def test_out_of_sequence_unlabelled_fusion_equals_time_ordered():
 
 # ----- Stone Soup ------------------------------------------------------------------------------
 def _stone_soup():
-    """Stone Soup imports, or the test skips (fails with NBO_REQUIRE_STONESOUP=1)."""
-    try:
-        import stonesoup  # noqa: F401
-    except ImportError as exc:
-        skip_or_fail(
-            f"Stone Soup cannot be imported ({exc})",
-            "NBO_REQUIRE_STONESOUP",
-            "; pip install -e '.[test]' installs it",
-        )
+    """Stone Soup imports, or the test skips (conftest.stone_soup)."""
+    stone_soup()
 
 
 SS_ORDER = [0, 2, 1, 3]  # Stone Soup's (x, vx, y, vy) from ours (x, y, vx, vy)

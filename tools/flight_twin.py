@@ -26,6 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from nbo_casadi.plots import plot_target_paths  # noqa: E402
 from nbo_casadi.scenario import load_scenario  # noqa: E402
 from nbo_casadi.simulation import run  # noqa: E402
 
@@ -95,17 +96,7 @@ def plot(flown, twin, path: Path, title: str, dpi: int = 80) -> Path:
 
     fig, ax = plt.subplots(figsize=(6.4, 6.4))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    targets = np.array([s["targets"] for s in flown.steps])
-    for m in range(targets.shape[1]):
-        ax.plot(
-            targets[:, m, 0],
-            targets[:, m, 1],
-            "o",
-            ms=3,
-            mfc="none",
-            color="k",
-            label="targets" if m == 0 else None,
-        )
+    plot_target_paths(ax, np.array([s["targets"] for s in flown.steps]))
     for result, style, kind in ((flown, "-", "JSBSim"), (twin, "--", "kinematic")):
         uavs = np.array([s["uavs"] for s in result.steps])
         for j in range(uavs.shape[1]):
