@@ -7,7 +7,7 @@ the UAV states of everyone, its own memory) and nothing else, and returns a
 - ``nbo``: the Dec-POMDP NBO plan (docs/model.md, 9): joint kinematic
   controls of all UAVs and the agent's own comm sequence; with ``planner.coordination:
   shared`` (docs/model.md, 9b) the agent's own controls and comm only, against the other
-  UAVs' broadcast plans (:attr:`AgentView.plans`) shifted one step.
+  UAVs' broadcast plans (the view's ``plans``) shifted one step.
 - ``greedy``: no communication; each UAV plans only its own controls (an N = 1 problem over
   its own UAV, blind to the other UAVs' motion except, with a minimum separation, their
   committed backup disks, which it keeps clear of).
