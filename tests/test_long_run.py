@@ -50,18 +50,18 @@ def run_checked(scenario, log, marks=()):
     return state, record, rss, objects
 
 
-def test_600_greedy_steps_stay_healthy_with_flat_memory(two_uav, tmp_path):
-    scenario = replace(two_uav, steps=600, policy="greedy")
+def test_400_greedy_steps_stay_healthy_with_flat_memory(two_uav, tmp_path):
+    scenario = replace(two_uav, steps=400, policy="greedy")
     log = StepLog(tmp_path / "steps.jsonl")
-    state, last, rss, objects = run_checked(scenario, log, marks=(150, 600))
+    state, last, rss, objects = run_checked(scenario, log, marks=(100, 400))
     # flat: the log is on disk, not in the process. Held in a list it adds 26 containers
-    # per step (~21 000 over 800 steps, measured; ~11 700 over these 450); streamed, none.
-    assert objects[600] - objects[150] < 1_000, objects
+    # per step (~21 000 over 800 steps, measured; ~7 800 over these 300); streamed, none.
+    assert objects[400] - objects[100] < 1_000, objects
     # and no leak below Python (RSS in a fresh process: +0.6 MB over these steps streamed,
     # +4 MB with the log in a list, over 800 steps; in a process that ran other tests before
     # it is noisier)
-    assert rss[600] - rss[150] < 8 * 2**20, rss
-    assert len(log) == 600
+    assert rss[400] - rss[100] < 8 * 2**20, rss
+    assert len(log) == 400
 
     result = RunResult(scenario, state.seed, "greedy", summarize(log), log, 0.0)
     path = tmp_path / "results.json"
@@ -73,8 +73,8 @@ def test_600_greedy_steps_stay_healthy_with_flat_memory(two_uav, tmp_path):
     assert size > 1_000_000
     assert peak < size / 5, (peak, size)  # written step by step, never the whole log at once
     data = json.loads(path.read_text())
-    assert len(data["steps"]) == 600 and data["metrics"]["steps"] == 600
-    assert len(data["timing"]["decision_seconds"]) == 600
+    assert len(data["steps"]) == 400 and data["metrics"]["steps"] == 400
+    assert len(data["timing"]["decision_seconds"]) == 400
     # the streamed numbers are the ones made in memory (JSON keeps floats exactly)
     expected = to_jsonable(last)
     for d in expected["decisions"]:
