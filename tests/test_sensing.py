@@ -382,6 +382,26 @@ def _stone_soup():
 SS_ORDER = [0, 2, 1, 3]  # Stone Soup's (x, vx, y, vy) from ours (x, y, vx, vy)
 
 
+def _stone_soup_start(x0, P0, q: float, T: float):
+    """(predictor, tracks at t0, t1 = t0 + T): Stone Soup's CV predictor (q per axis) and one
+    track per prior mean and covariance of ours, reordered to its state."""
+    from stonesoup.models.transition.linear import (
+        CombinedLinearGaussianTransitionModel,
+        ConstantVelocity,
+    )
+    from stonesoup.predictor.kalman import KalmanPredictor
+    from stonesoup.types.state import GaussianState
+    from stonesoup.types.track import Track
+
+    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
+    t0 = datetime.datetime(2026, 1, 1)
+    tracks = [
+        Track([GaussianState(x[SS_ORDER][:, None], P[np.ix_(SS_ORDER, SS_ORDER)], t0)])
+        for x, P in zip(x0, P0, strict=True)
+    ]
+    return KalmanPredictor(transition), tracks, t0 + datetime.timedelta(seconds=T)
+
+
 @pytest.mark.parametrize("seed", range(10))
 def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
     _stone_soup()
@@ -390,14 +410,7 @@ def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
     from stonesoup.hypothesiser.distance import DistanceHypothesiser
     from stonesoup.measures import SquaredMahalanobis
     from stonesoup.models.measurement.linear import LinearGaussian
-    from stonesoup.models.transition.linear import (
-        CombinedLinearGaussianTransitionModel,
-        ConstantVelocity,
-    )
-    from stonesoup.predictor.kalman import KalmanPredictor
     from stonesoup.types.detection import Detection
-    from stonesoup.types.state import GaussianState
-    from stonesoup.types.track import Track
     from stonesoup.updater.kalman import KalmanUpdater
 
     rng = np.random.default_rng(100 + seed)
@@ -415,19 +428,12 @@ def test_against_stone_soup_gnn_kalman_chi2_gate(seed):
     tracker.advance(1, scans)
 
     gamma = gate_threshold(pg)
-    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
-    predictor = KalmanPredictor(transition)
+    predictor, tracks, t1 = _stone_soup_start(x0, P0, q, T)
     updater = KalmanUpdater(measurement_model=None)
     hypothesiser = DistanceHypothesiser(
         predictor, updater, measure=SquaredMahalanobis(), missed_distance=gamma
     )
     gnn = GNNWith2DAssignment(DistanceGater(hypothesiser, SquaredMahalanobis(), gamma))
-    t0 = datetime.datetime(2026, 1, 1)
-    t1 = t0 + datetime.timedelta(seconds=T)
-    tracks = [
-        Track([GaussianState(x0[m][SS_ORDER][:, None], P0[m][np.ix_(SS_ORDER, SS_ORDER)], t0)])
-        for m in range(3)
-    ]
     for o in scans:  # one scan after the other at the same time, in sensor order
         dets = [
             Detection(
@@ -541,14 +547,7 @@ def test_against_stone_soup_jpda(seed):
     from stonesoup.dataassociator.probability import JPDA
     from stonesoup.hypothesiser.probability import PDAHypothesiser
     from stonesoup.models.measurement.linear import LinearGaussian
-    from stonesoup.models.transition.linear import (
-        CombinedLinearGaussianTransitionModel,
-        ConstantVelocity,
-    )
-    from stonesoup.predictor.kalman import KalmanPredictor
     from stonesoup.types.detection import Detection
-    from stonesoup.types.state import GaussianState
-    from stonesoup.types.track import Track
     from stonesoup.updater.probability import PDAUpdater
 
     from nbo_casadi.tracker import JpdaModel
@@ -569,19 +568,12 @@ def test_against_stone_soup_jpda(seed):
     ]
     tracker.advance(1, scans)
 
-    transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q), ConstantVelocity(q)])
-    predictor = KalmanPredictor(transition)
+    predictor, tracks, t1 = _stone_soup_start(x0, P0, q, T)
     updater = PDAUpdater(measurement_model=None, gm_method=True)  # the mixture reduced
     hypothesiser = PDAHypothesiser(
         predictor, updater, clutter_spatial_density=lam, prob_detect=pd, prob_gate=pg
     )
     jpda = JPDA(hypothesiser)
-    t0 = datetime.datetime(2026, 1, 1)
-    t1 = t0 + datetime.timedelta(seconds=T)
-    tracks = [
-        Track([GaussianState(x0[m][SS_ORDER][:, None], P0[m][np.ix_(SS_ORDER, SS_ORDER)], t0)])
-        for m in range(3)
-    ]
     for o in scans:  # one scan after the other at the same time, in sensor order
         dets = [
             Detection(
