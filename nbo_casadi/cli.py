@@ -97,13 +97,9 @@ def summary_table(metrics: dict, scenario=None) -> str:
         from .backup import outside_guarantee
 
         gap = None if scenario is None else outside_guarantee(scenario)
+        said = "separation guaranteed" if gap is None else "separation not guaranteed here"
         rows += [
-            ("start recoverable (separation guaranteed)", str(metrics["recoverable_start"]))
-            if gap is None
-            else (
-                "start recoverable (separation not guaranteed here)",
-                str(metrics["recoverable_start"]),
-            ),
+            (f"start recoverable ({said})", str(metrics["recoverable_start"])),
             ("steps with an uncertified UAV pair", f"{metrics['uncertified_steps']}"),
             ("decisions that flew the backup circle", f"{metrics['backup_decisions']}"),
             ("decisions that flew a blend toward it", f"{metrics['blended_decisions']}"),

@@ -16,8 +16,9 @@ and its planner memory; the only way tracking data crosses agents is :func:`deli
 every agent knows of every UAV is in :class:`World`: the states and, with a minimum
 separation, the committed backup sides and this step's proposals (the free safety
 broadcast), and with ``planner.coordination: shared`` every agent's last plan (the same free
-broadcast, docs/model.md, 9b). A wind-aware planner reads its view in the air mass of the mean wind
-(:func:`nbo_casadi.wind.air_view`), and the backup protocol runs in the same axes.
+broadcast, docs/model.md, 9b). A wind-aware planner reads its view in the air mass of the
+mean wind (:func:`nbo_casadi.wind.air_view`); the backup protocol runs in those axes under
+any mean wind (:func:`protocol_in_air_mass`), whether the planners know it or not.
 """
 
 from __future__ import annotations
@@ -113,18 +114,6 @@ def prior_covariance(scenario: Scenario) -> np.ndarray:
     """diag(position_var, position_var, velocity_var, velocity_var)."""
     s = scenario
     return np.diag([s.prior_position_var] * 2 + [s.prior_velocity_var] * 2)
-
-
-def observe(
-    scenario: Scenario,
-    step: int,
-    sensor: int,
-    uav_state: np.ndarray,
-    targets: np.ndarray,
-    rng: np.random.Generator,
-) -> Observation:
-    """Step 1 for one UAV: measure every target; R drawn at the truth, reported at z."""
-    return scan(scenario, step, sensor, uav_state, targets, rng)[0]
 
 
 def scan(
