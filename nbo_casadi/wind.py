@@ -87,5 +87,5 @@ def air_view(view, wind, T: float):
 
 def ground_disks(disks: list, wind, step: int, T: float) -> list:
     """Disks (c, r) of the air mass in ground axes at ``step``: c + w k T."""
-    off = air_offset(wind, step, T).reshape(np.shape(disks[0][0]) if disks else (2,))
-    return [(np.asarray(c, float) + off, r) for c, r in disks]
+    off = air_offset(wind, step, T)
+    return [(np.asarray(c, float) + off.reshape(np.shape(c)), r) for c, r in disks]
