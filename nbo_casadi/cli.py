@@ -37,13 +37,7 @@ def _solve_parser() -> argparse.ArgumentParser:
     ap.add_argument("--beta", type=float, help="weight of the communication cost")
     ap.add_argument("--policy", choices=POLICIES, help="planner (default: the scenario's)")
     ap.add_argument("--search", choices=SEARCHES, help="comm-sequence search")
-    ap.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override, dotted key and YAML value (repeatable; the flags above win)",
-    )
+    _add_set(ap)
     ap.add_argument(
         "--animate",
         action="store_true",
@@ -54,6 +48,17 @@ def _solve_parser() -> argparse.ArgumentParser:
         "--force", action="store_true", help="overwrite another scenario's results in --out"
     )
     return ap
+
+
+def _add_set(ap: argparse.ArgumentParser) -> None:
+    """The ``--set KEY=VALUE`` option of nbo-solve and nbo-inspect."""
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override, dotted key and YAML value (repeatable; the flags above win)",
+    )
 
 
 def summary_table(metrics: dict, scenario=None) -> str:
@@ -518,6 +523,7 @@ def _inspect_parser() -> argparse.ArgumentParser:
     ap.add_argument("--spy", metavar="FILE.png", help="sparsity of the Jacobian and Hessian")
     ap.add_argument("--export", metavar="DIR", help="write .casadi solver, C code and JSON")
     ap.add_argument("--json", action="store_true", help="machine-readable report on stdout")
+    _add_set(ap)
     return ap
 
 
@@ -537,7 +543,10 @@ def inspect_main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
 
     try:
-        scenario = load_scenario(args.scenario, {"policy": args.policy})
+        overrides = parse_set(args.set)
+        if args.policy is not None:
+            overrides["policy"] = args.policy
+        scenario = load_scenario(args.scenario, overrides)
     except ScenarioError as exc:
         return bad(str(exc))
     if args.spy and not Path(args.spy).resolve().parent.is_dir():

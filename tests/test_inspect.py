@@ -353,9 +353,20 @@ def test_cli_json_and_spy(tiny_file, tmp_path, capsys):
     assert "constraint Jacobian" in text and "comm candidates" in text
 
 
+def test_cli_set_overrides_the_scenario(tiny_file, capsys):
+    assert inspect_main([tiny_file, "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert inspect_main([tiny_file, "--json", "--set", "planner.horizon=2"]) == 0
+    short = json.loads(capsys.readouterr().out)
+    assert default["structure"]["horizon"] != 2 and short["structure"]["horizon"] == 2
+    assert short["derivatives"]["n_x"] < default["derivatives"]["n_x"]
+
+
 @pytest.mark.parametrize(
     "args, needle",
     [
+        (["--set", "planner.horizon=0"], "planner.horizon"),
+        (["--set", "nokey"], "KEY=VALUE"),
         (["--agent", "5"], "--agent 5"),
         (["--step", "-1"], "--step -1"),
         (["--spy", "/no/such/dir/x.png"], "--spy"),
