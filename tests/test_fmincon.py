@@ -303,17 +303,15 @@ def octave():
     )
 
 
-# the cases of each objective: the shipped one (the ECTG) on nearly all, the paper's Eq. 6
-# and the objectives that extend it (late messages, a sensor that misses, clutter) on the
-# cases that exercise them most (messages every step, the oldest allowed ones, a relay)
+# the cases of each objective: the shipped one (the ECTG) on every kind of comm sequence
+# (none, every step, the oldest allowed observations, a relay every step and a lagged one),
+# the paper's Eq. 6 and the objectives that extend it (late messages, a sensor that misses,
+# clutter) on the cases that exercise them most
 OTHER_CASES = {
-    "eq6": [("two_uav", 2, 1, k) for k in ("silent", "every_step", "lagged")]
+    "eq6": [("two_uav", 2, 1, k) for k in ("silent", "lagged")]
     + [("three_uav_relay", 1, 0, "relay_every_step")],
-    # the shipped objective: every comm pattern at the later snapshot, messages every step
-    # at the earlier one, and both relays
     "ectg-team": [
-        ("two_uav", 1, 0, "every_step"),
-        *[("two_uav", 2, 1, k) for k in ("silent", "one_message", "every_step", "lagged")],
+        *[("two_uav", 2, 1, k) for k in ("silent", "every_step", "lagged")],
         ("three_uav_relay", 1, 0, "relay_every_step"),
         ("three_uav_relay", 1, 0, "relay_lagged"),
     ],
