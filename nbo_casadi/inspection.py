@@ -32,7 +32,7 @@ import numpy as np
 from .compile import LazySolver
 from .kinematics import CONTROL_SIZE, STATE_SIZE
 from .nbo import NBOProblem, SolveResult, WarmStart
-from .network import comm_graph, pair_index, shortest_path
+from .network import pair_index, shortest_path
 from .policies import Decision, make_planner
 from .results import to_jsonable
 from .scenario import Scenario
@@ -522,8 +522,7 @@ def solve_report(scenario: Scenario, agent: int, decision: Decision, records, or
         row["fixed_links"] = fixed[k]["links"]
         d = plan.sequence[k]
         if d is not None and full:
-            graph = comm_graph(world[k], scenario.comm_range)
-            path, length = shortest_path(graph, agent, d[0])
+            path, length = shortest_path(world[k], scenario.comm_range, agent, d[0])
             row["path"] = path
             row["path_length"] = length if path is not None else None
     return out

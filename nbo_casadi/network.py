@@ -1,50 +1,85 @@
 """The communication network (docs/model.md, 5).
 
 A link joins UAVs i and j at a step iff d_ij < d_c; its cost is alpha d_ij. The path cost
-alpha D^{i,j} uses D = the Dijkstra shortest-path length (networkx), or the scenario
+alpha D^{i,j} uses D = the shortest-path length over the links (Dijkstra), or the scenario
 constant ``no_path_cost`` when no path exists.
+
+Dijkstra runs on the (N, N) link lengths directly: the planner asks for every plan step's
+paths many times per decision, where building a graph object each time would cost more than
+the search. Among paths of equal length it returns the one networkx's Dijkstra returns (nodes
+settled in order of distance, then of discovery; a neighbour's path replaced only by a
+strictly shorter one; neighbours visited in index order), which the tests check.
 """
 
 from __future__ import annotations
 
+import heapq
 from itertools import combinations
 
-import networkx as nx
 import numpy as np
 
 
-def comm_graph(positions: np.ndarray, comm_range: float) -> nx.Graph:
-    """Graph over UAV indices with an edge (weight = length [m]) for every d_ij < d_c."""
-    positions = np.asarray(positions, float)
-    graph = nx.Graph()
-    graph.add_nodes_from(range(len(positions)))
-    for i, j in combinations(range(len(positions)), 2):
-        d = float(np.hypot(*(positions[i] - positions[j])))
-        if d < comm_range:
-            graph.add_edge(i, j, length=d)
-    return graph
+def link_lengths(positions: np.ndarray) -> np.ndarray:
+    """(N, N) distances d_ij [m] between the UAVs' positions."""
+    p = np.asarray(positions, float)
+    diff = p[:, None, :] - p[None, :, :]
+    return np.hypot(diff[..., 0], diff[..., 1])
 
 
-def shortest_path(graph: nx.Graph, source: int, target: int) -> tuple[list[int] | None, float]:
-    """(node list, length D [m]) of the Dijkstra shortest path, or (None, inf) if none."""
-    try:
-        length, path = nx.single_source_dijkstra(graph, source, target, weight="length")
-    except nx.NetworkXNoPath:
+def dijkstra(
+    positions: np.ndarray, comm_range: float, source: int, target: int | None = None
+) -> tuple[dict[int, float], dict[int, list[int]]]:
+    """({node: D^{source,node}}, {node: node path}) over the links d_ij < d_c, for every UAV
+    reachable from ``source``, in the order they are settled (stopping once ``target`` is
+    settled, if given)."""
+    d = link_lengths(positions).tolist()
+    n = len(d)
+    settled: dict[int, float] = {}
+    seen = {source: 0.0}
+    paths = {source: [source]}
+    heap = [(0.0, 0, source)]
+    count = 1
+    while heap:
+        dist, _, v = heapq.heappop(heap)
+        if v in settled:
+            continue
+        settled[v] = dist
+        if v == target:
+            break
+        row = d[v]
+        for u in range(n):
+            if u == v or u in settled or not row[u] < comm_range:
+                continue
+            du = dist + row[u]
+            if u not in seen or du < seen[u]:
+                seen[u] = du
+                heapq.heappush(heap, (du, count, u))
+                count += 1
+                paths[u] = paths[v] + [u]
+    return settled, {u: paths[u] for u in settled}
+
+
+def shortest_path(
+    positions: np.ndarray, comm_range: float, source: int, target: int
+) -> tuple[list[int] | None, float]:
+    """(node list, length D [m]) of the shortest path, or (None, inf) if there is none."""
+    lengths, paths = dijkstra(positions, comm_range, source, target)
+    if target not in lengths:
         return None, float("inf")
-    return path, float(length)
+    return paths[target], float(lengths[target])
 
 
 def relay_paths(positions: np.ndarray, comm_range: float, source: int) -> dict[int, list[int]]:
-    """The Dijkstra shortest path from ``source`` to every reachable UAV (one search; the same
-    paths :func:`shortest_path` returns one at a time)."""
-    return nx.single_source_dijkstra_path(
-        comm_graph(positions, comm_range), source, weight="length"
-    )
+    """The shortest path from ``source`` to every reachable UAV (one search; the same paths
+    :func:`shortest_path` returns one at a time)."""
+    return dijkstra(positions, comm_range, source)[1]
 
 
-def path_length(graph: nx.Graph, source: int, target: int, no_path_cost: float) -> float:
+def path_length(
+    positions: np.ndarray, comm_range: float, source: int, target: int, no_path_cost: float
+) -> float:
     """D^{source,target}: shortest path length, or ``no_path_cost`` when no path exists."""
-    path, length = shortest_path(graph, source, target)
+    path, length = shortest_path(positions, comm_range, source, target)
     return length if path is not None else no_path_cost
 
 

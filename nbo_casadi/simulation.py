@@ -42,7 +42,7 @@ from .metrics import (
     track_assignment,
     track_metrics,
 )
-from .network import comm_graph, shortest_path
+from .network import shortest_path
 from .parallel import plan_views
 from .policies import AgentView, Decision, Planner, make_planner
 from .scenario import Scenario
@@ -207,7 +207,7 @@ def deliver(
     if message is None:
         return None, None
     receiver, obs_step = message
-    path, length = shortest_path(comm_graph(positions, scenario.comm_range), sender, receiver)
+    path, length = shortest_path(positions, scenario.comm_range, sender, receiver)
     entry = {
         "sender": sender,
         "receiver": receiver,
