@@ -387,7 +387,9 @@ class NBOProblem:
         part (packed once per inputs object, the searches pack many comms on one) and the
         comm part."""
         if self._inputs_packed is None or self._inputs_packed[0] is not inputs:
-            self._inputs_packed = (inputs, self._pack_inputs(inputs))
+            packed = self._pack_inputs(inputs)
+            fixed = self._fixed_lengths(packed) if "fixed_links" in self.p_groups else None
+            self._inputs_packed = (inputs, packed, fixed)
         p = self._inputs_packed[1].copy()
         s = self.structure
         values = {
@@ -396,20 +398,51 @@ class NBOProblem:
             "no_path": comm.no_path,
         }
         if "fixed_links" in self.p_groups:
-            values["fixed_links"] = self._fixed_links(p, comm)
+            n = _fixed_pairs(s.n_uavs, s.n_planned)[2]
+            values["fixed_links"] = np.sum(comm.link_use[:, n] * self._inputs_packed[2], axis=1)
         for name, value in values.items():
             a, b = self.p_groups[name]
             p[a:b] = np.ravel(value, order="F")
         return p
 
-    def _fixed_links(self, p: np.ndarray, comm: CommParams) -> np.ndarray:
-        """(H,) the shared-plan frame's summed length (:func:`link_length`) of each step's
-        used relay links between two other UAVs, at their planned positions (in p)."""
+    def _fixed_lengths(self, p: np.ndarray) -> np.ndarray:
+        """(H, pairs) the shared-plan frame's :func:`link_length` of every link between two
+        other UAVs at nodes 0..H-1, at their planned positions (in p): what each step's used
+        relay links of theirs add to the message's length (``fixed_links``)."""
         s = self.structure
         positions = self.positions(np.zeros(self.n_x), p)  # the others' nodes from p
-        a, b, n = _fixed_pairs(s.n_uavs, s.n_planned)
+        a, b, _ = _fixed_pairs(s.n_uavs, s.n_planned)
         d2 = np.sum((positions[: s.horizon, a] - positions[: s.horizon, b]) ** 2, axis=-1)
-        return np.sum(comm.link_use[:, n] * link_length(d2), axis=1)
+        return link_length(d2)
+
+    def comm_costs(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(H,) the comm term of each stage cost at plan x, in numpy: beta alpha (D_k +
+        no_path_k no_path_cost), D_k the fixed links plus the sum of :func:`link_length`
+        over the used links with a planned UAV at node k, in the NLP's order (the
+        ``cost_terms`` comm output without the belief)."""
+        s, sc = self.structure, self.scenario
+        pos = self.positions(x, p)
+        group = {name: p[slice(*self.p_groups[name])] for name in ("link_use", "no_path", "beta")}
+        use = group["link_use"].reshape((s.n_pairs, s.horizon), order="F")
+        fixed = p[slice(*self.p_groups["fixed_links"])] if "fixed_links" in self.p_groups else None
+        pairs = [
+            (n, a, b)
+            for n, (a, b) in enumerate(pair_index(s.n_uavs))
+            if fixed is None or min(a, b) < s.n_planned
+        ]
+        terms = [[]] * s.horizon
+        if pairs:
+            n, a, b = (np.array(v, int) for v in zip(*pairs, strict=True))
+            d = pos[: s.horizon, a] - pos[: s.horizon, b]  # (H, pairs, 2)
+            d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+            terms = (use[n].T * link_length(d2)).tolist()
+        out = np.zeros(s.horizon)
+        for k, row in enumerate(terms):
+            length = fixed[k] if fixed is not None else 0.0
+            for term in row:  # added one by one, as the NLP's expression is
+                length += term
+            out[k] = group["beta"][0] * sc.alpha * (length + group["no_path"][k] * sc.no_path_cost)
+        return out
 
     def _pack_inputs(self, inputs: PlanInputs) -> np.ndarray:
         """p with every group but the comm ones filled from ``inputs`` (those left 0)."""

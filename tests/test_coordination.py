@@ -287,6 +287,46 @@ def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.parametrize("shared", [False, True])
+def test_the_numpy_comm_costs_are_the_nlps_comm_term(three_uav, shared):
+    """NBOProblem.comm_costs (the scorer's comm cost per decision) is cost_terms' comm
+    output to the bit, relays through other UAVs and messages without a path included."""
+    from nbo_casadi.nbo import comm_sequences, plan_paths
+
+    uavs = [  # 0 reaches 2 only through 1 (comm range 1500 m)
+        {"x": -1000.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
+        {"x": 0.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
+        {"x": 1000.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
+    ]
+    sc = replace(three_uav, uavs=uavs, **{"planner.beta": 30.0})
+    sc = _shared(sc) if shared else sc
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=shared)
+    problem = build_problem(sc, st)
+    rng = np.random.default_rng(11)
+    state = start(sc)
+    advance(state)
+    sense_and_track(state)
+    view = views(state)[0]
+    inputs = PlanInputs(
+        view.uav_states, view.track_means, view.track_covs, view.uav_history,
+        view.track_history, np.eye(N)[0], sc.beta, backup_sides=view.backup_sides,
+        other_plans=shifted_plans(view, sc)[1:] if shared else None,
+    )  # fmt: skip
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (st.n_planned, H, 2)))
+    positions = problem.positions(x, problem.pack_params(inputs, CommParams.none(st)))
+    paths = plan_paths(positions, sc.comm_range, 0)
+    sequences = comm_sequences(0, st, view.step)
+    relayed = 0
+    for n in rng.choice(len(sequences), 40, replace=False):
+        comm = encode_comm(st, 0, sequences[n], positions, sc.comm_range, paths)
+        relayed += int(np.sum(comm.link_use) > np.sum(comm.weights > 0))
+        p = problem.pack_params(inputs, comm)
+        want = np.asarray(problem.cost_terms(x, p)[1]).ravel()
+        assert np.array_equal(problem.comm_costs(x, p), want)
+    assert relayed > 0  # some message goes over two links
+
+
 def test_the_size_cap_counts_one_planned_uav_for_shared_plans(two_uav):
     data = two_uav.to_dict()
     uavs = [{"x": 150.0 * j, "y": -300.0, "speed": 20.0, "heading_deg": 90.0} for j in range(32)]
