@@ -258,16 +258,12 @@ def test_a_joint_run_has_no_broadcast_plans(tiny):
     assert state.world.plans is None and views(state)[0].plans is None
 
 
-def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
-    """The shared-plan scorer's J (comm_w varied alone, each decision's comm cost added)
-    is the true cost of each sequence at the fixed trajectory."""
-    from nbo_casadi.search import SequenceScorer, true_cost
-
-    sc = _shared(replace(three_uav, **{"planner.beta": 30.0}))
+def _agent0_at_step1(sc, shared: bool):
+    """(problem, view, inputs) of agent 0 planning at step 1 of ``sc``: its own frame's NLP
+    (the shared-plan one with the others' shifted broadcast plans, or the joint one)."""
     N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
-    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
+    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=shared)
     problem = build_problem(sc, st)
-    rng = np.random.default_rng(5)
     state = start(sc)
     advance(state)
     sense_and_track(state)
@@ -275,9 +271,20 @@ def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
     inputs = PlanInputs(
         view.uav_states, view.track_means, view.track_covs, view.uav_history,
         view.track_history, np.eye(N)[0], sc.beta, backup_sides=view.backup_sides,
-        other_plans=shifted_plans(view, sc)[1:],
+        other_plans=shifted_plans(view, sc)[1:] if shared else None,
     )  # fmt: skip
-    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (1, H, 2)))
+    return problem, view, inputs
+
+
+def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
+    """The shared-plan scorer's J (comm_w varied alone, each decision's comm cost added)
+    is the true cost of each sequence at the fixed trajectory."""
+    from nbo_casadi.search import SequenceScorer, true_cost
+
+    sc = _shared(replace(three_uav, **{"planner.beta": 30.0}))
+    problem, view, inputs = _agent0_at_step1(sc, shared=True)
+    rng = np.random.default_rng(5)
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (1, sc.horizon, 2)))
     scorer = SequenceScorer(problem, inputs, 0, view.step, x)
     assert scorer.split
     batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
@@ -300,20 +307,10 @@ def test_the_numpy_comm_costs_are_the_nlps_comm_term(three_uav, shared):
     ]
     sc = replace(three_uav, uavs=uavs, **{"planner.beta": 30.0})
     sc = _shared(sc) if shared else sc
-    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
-    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=shared)
-    problem = build_problem(sc, st)
+    problem, view, inputs = _agent0_at_step1(sc, shared)
+    st = problem.structure
     rng = np.random.default_rng(11)
-    state = start(sc)
-    advance(state)
-    sense_and_track(state)
-    view = views(state)[0]
-    inputs = PlanInputs(
-        view.uav_states, view.track_means, view.track_covs, view.uav_history,
-        view.track_history, np.eye(N)[0], sc.beta, backup_sides=view.backup_sides,
-        other_plans=shifted_plans(view, sc)[1:] if shared else None,
-    )  # fmt: skip
-    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (st.n_planned, H, 2)))
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (st.n_planned, st.horizon, 2)))
     positions = problem.positions(x, problem.pack_params(inputs, CommParams.none(st)))
     paths = plan_paths(positions, sc.comm_range, 0)
     sequences = comm_sequences(0, st, view.step)
