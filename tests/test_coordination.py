@@ -154,7 +154,8 @@ def test_the_shared_nlp_is_the_joint_nlp_with_the_others_controls_fixed(separati
             if separation:
                 va = joint.separation_values(x_joint, joint.pack_params(base, comm))
                 vb = shared.separation_values(x_shared, shared.pack_params(inputs, comm))
-                np.testing.assert_allclose(vb["margin"], va["margin"], rtol=0, atol=1e-9)
+                for name in ("margin", "weight", "least_slack"):  # its rows are mapped
+                    np.testing.assert_allclose(vb[name], va[name], rtol=0, atol=1e-9)
             compared += 1
         act(state, plan_all(state))  # on to the next snapshot
     assert compared == 3 * N
