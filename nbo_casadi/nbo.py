@@ -134,6 +134,11 @@ class ProblemStructure:
         the planning agent, is the only planned UAV (its controls and states the decision)
         and the only booked sensor; UAVs 1..N-1 fly their broadcast plans, whose states at
         nodes 1..H are the parameter ``plans``. Implies ``own_sensor_only``.
+    neighbours
+        K, in the shared-plan frame: UAVs 1..K are planned too (their controls and states
+        decision variables, their sensors not booked), jointly with UAV 0
+        (``planner.neighbours``, docs/model.md, 9b); UAVs K+1..N-1 fly their broadcast
+        plans. 0: UAV 0 alone.
     """
 
     n_uavs: int
@@ -151,6 +156,8 @@ class ProblemStructure:
     n_obstacles: int = 0
     # True: only UAV 0 is planned; the others' planned states are parameters (``plans``)
     shared_plans: bool = False
+    # in the shared-plan frame: UAVs 1..neighbours are planned with UAV 0
+    neighbours: int = 0
 
     @property
     def n_pairs(self) -> int:
@@ -159,12 +166,17 @@ class ProblemStructure:
     def __post_init__(self):
         if self.shared_plans and not self.own_sensor_only:
             raise ValueError("the shared-plan frame books the agent's own sensor only")
+        if self.neighbours and not (self.shared_plans and self.neighbours < self.n_uavs - 1):
+            raise ValueError(
+                "neighbours K: the shared-plan frame with K < N - 1 (K = N - 1 is the joint "
+                "agent frame)"
+            )
 
     @property
     def n_planned(self) -> int:
-        """The UAVs whose controls and states are decision variables: 1 in the shared-plan
-        frame, else all N."""
-        return 1 if self.shared_plans else self.n_uavs
+        """The UAVs whose controls and states are decision variables: 1 + K in the
+        shared-plan frame (K = :attr:`neighbours`), else all N; they come first."""
+        return 1 + self.neighbours if self.shared_plans else self.n_uavs
 
 
 @dataclass(frozen=True)
@@ -186,8 +198,8 @@ class PlanInputs:
     # the share of a message's update the plan books (Scenario.booked_share: 1 - p when the
     # planner knows the loss probability p); a parameter of NLPs built for a lossy network
     booked_share: float = 1.0
-    # the shared-plan frame (ProblemStructure.shared_plans): the other UAVs' planned states
-    # at nodes 1..H, (N - 1, H, 4), in the frame's order (UAV 1 first)
+    # the shared-plan frame (ProblemStructure.shared_plans): the unplanned UAVs' planned
+    # states at nodes 1..H, (N - n_planned, H, 4), in the frame's order (UAV n_planned first)
     other_plans: np.ndarray | None = None
 
 
@@ -377,7 +389,8 @@ class NBOProblem:
         planned = self.states(x)[:, :, :2]
         if "plans" in self.p_groups:
             a, b = self.p_groups["plans"]
-            others = np.asarray(p[a:b], float).reshape(s.n_uavs - 1, s.horizon, STATE_SIZE)
+            n_fixed = s.n_uavs - s.n_planned
+            others = np.asarray(p[a:b], float).reshape(n_fixed, s.horizon, STATE_SIZE)
             planned = np.concatenate([planned, others[:, :, :2]])
         return np.concatenate([s0[None, :, :2], planned.transpose(1, 0, 2)])
 
@@ -690,9 +703,10 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "no_path": ca.SX.sym("no_path", H),
         "beta": ca.SX.sym("beta"),
     }
-    if st.shared_plans and N > 1:  # the others' broadcast plans: states at nodes 1..H
-        P["plans"] = ca.SX.sym("plans", STATE_SIZE, (N - 1) * H)
-    if st.shared_plans and N > 2:  # each step's length of the relay links between them
+    n_fixed = N - n_planned  # UAVs flying their broadcast plans (the shared-plan frame)
+    if st.shared_plans and n_fixed > 0:  # their broadcast plans: states at nodes 1..H
+        P["plans"] = ca.SX.sym("plans", STATE_SIZE, n_fixed * H)
+    if st.shared_plans and n_fixed > 1:  # each step's length of the relay links between them
         P["fixed_links"] = ca.SX.sym("fixed_links", H)
     if sc.min_separation > 0:
         P["sides"] = ca.SX.sym("sides", N)
@@ -704,7 +718,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         if n == 0:
             return P["s0"][:, j]
         if j >= n_planned:  # shared-plan frame: another UAV's broadcast plan
-            return P["plans"][:, (j - 1) * H + n - 1]
+            return P["plans"][:, (j - n_planned) * H + n - 1]
         return X[j][:, n - 1]
 
     def pos(j, n):  # UAV j position at node n; n < 0 is known history
@@ -848,8 +862,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         )  # fmt: skip
         mapped = block.map("nbo_targets", "serial", M, [], [], {"never_inline": True})
         # the agent (UAV 0) sends, never receives, its own messages: the senders' positions
-        # are the other UAVs', parameters, and the block's one input that moves with x is
-        # its own path
+        # are the other UAVs' (parameters, or with planner.neighbours the planned
+        # neighbours' nodes), inputs of the block like its own path
         sel_pos = message_positions(symmetric, senders=range(1, N))
         hist = ca.horzcat(*[P["hist_xi"][:, c * M + m] for m in range(M) for c in range(L)])
         trace, ectg = mapped(

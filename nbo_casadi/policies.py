@@ -7,7 +7,9 @@ the UAV states of everyone, its own memory) and nothing else, and returns a
 - ``nbo``: the Dec-POMDP NBO plan (docs/model.md, 9): joint kinematic
   controls of all UAVs and the agent's own comm sequence; with ``planner.coordination:
   shared`` (docs/model.md, 9b) the agent's own controls and comm only, against the other
-  UAVs' broadcast plans (the view's ``plans``) shifted one step.
+  UAVs' broadcast plans (the view's ``plans``) shifted one step; with
+  ``planner.neighbours: K`` its own and its K nearest UAVs' controls, the others' from their
+  broadcast plans.
 - ``greedy``: no communication; each UAV plans only its own controls (an N = 1 problem over
   its own UAV, blind to the other UAVs' motion except, with a minimum separation, their
   committed backup disks, which it keeps clear of).
@@ -65,8 +67,9 @@ class AgentView:
     backup_disks: list | None = None
     # every UAV's (flown bank, speed reference) with autopilot lags (the same broadcast)
     autopilot: tuple | None = None
-    # with planner.coordination shared: every UAV's last broadcast plan (BroadcastPlan, made
-    # at step - 1), None for a UAV that has none (the start, or its solve failed)
+    # with planner.coordination shared or planner.neighbours K > 0: every UAV's last
+    # broadcast plan (BroadcastPlan, made at step - 1), None for a UAV that has none (the
+    # start, or its solve failed)
     plans: tuple | None = None
 
 
@@ -98,7 +101,8 @@ class Decision:
     blend: float | None = None
     # the agent's own UAV's planned positions at nodes 1..H (H, 2), None without a plan
     planned_path: np.ndarray | None = None
-    # with planner.coordination shared: the plan it broadcasts (None when its solve failed)
+    # with planner.coordination shared or planner.neighbours K > 0: the plan it broadcasts
+    # (None when its solve failed)
     broadcast: BroadcastPlan | None = None
 
 
@@ -181,6 +185,8 @@ def nbo_planner(scenario: Scenario) -> Planner:
     ``planner.coordination: shared``, :func:`shared_planner`)."""
     if scenario.coordination == "shared":
         return shared_planner(scenario)
+    if scenario.neighbours > 0:
+        return neighbours_planner(scenario)
     problem = build_problem(scenario, _structure(scenario))
     search = SEARCHES[scenario.search]
     if scenario.search == "fast":
@@ -197,29 +203,123 @@ def nbo_planner(scenario: Scenario) -> Planner:
     return Planner("nbo", plan)
 
 
-def shifted_plans(view: AgentView, scenario: Scenario) -> np.ndarray:
-    """(N, H, 4) every UAV's plan as a shared-plan agent assumes it at ``view.step``
+def shifted_controls(view: AgentView, scenario: Scenario) -> np.ndarray:
+    """(N, H, 2) every UAV's controls as a shared-plan agent assumes them at ``view.step``
     (docs/model.md, 9b): its broadcast controls shifted one step, the last one repeated for
-    the new last step, flown (clipped law) from its current state; a UAV without a plan
-    flies its backup circle, (0, sigma_j phi_b) (sigma_j its committed side, +1 where none
-    is committed)."""
+    the new last step; a UAV without a plan flies its backup circle, (0, sigma_j phi_b)
+    (sigma_j its committed side, +1 where none is committed)."""
     sc = scenario
     N, H = len(view.uav_states), sc.horizon
     plans = view.plans if view.plans is not None else (None,) * N
     sides = np.ones(N) if view.backup_sides is None else np.asarray(view.backup_sides, float)
-    out = np.zeros((N, H, STATE_SIZE))
+    out = np.zeros((N, H, 2))
     for j, plan in enumerate(plans):
         if plan is None:
-            controls = np.tile([0.0, sides[j] * backup_bank(sc)], (H, 1))
+            out[j] = np.tile([0.0, sides[j] * backup_bank(sc)], (H, 1))
         else:
             shift = view.step - plan.step  # 1 when it was made at the step before
             old = np.asarray(plan.controls, float)
-            controls = np.concatenate([old[shift:], np.repeat(old[-1:], min(shift, H), 0)])
+            out[j] = np.concatenate([old[shift:], np.repeat(old[-1:], min(shift, H), 0)])
+    return out
+
+
+def shifted_plans(view: AgentView, scenario: Scenario) -> np.ndarray:
+    """(N, H, 4) every UAV's plan as a shared-plan agent assumes it at ``view.step``
+    (docs/model.md, 9b): :func:`shifted_controls` flown (clipped law) from its current
+    state."""
+    sc = scenario
+    N, H = len(view.uav_states), sc.horizon
+    out = np.zeros((N, H, STATE_SIZE))
+    for j, controls in enumerate(shifted_controls(view, scenario)):
         s = np.asarray(view.uav_states[j], float)
         for k in range(H):
             s = uav_step_clipped(s, controls[k], sc.T, sc.g, sc.v_min, sc.v_max)
             out[j, k] = s
     return out
+
+
+def neighbour_set(uav_states: np.ndarray, agent: int, k: int) -> tuple[int, ...]:
+    """The ``k`` UAVs nearest ``agent`` by current distance |p_j - p_agent|, ties broken by
+    the lower index (``planner.neighbours``, docs/model.md, 9b), in index order. Every agent
+    computes its own set from the UAV states it sees."""
+    xy = np.asarray(uav_states, float)[:, 0:2]
+    d = np.hypot(*(xy - xy[agent]).T)
+    others = np.array([j for j in range(len(xy)) if j != agent], int)
+    order = others[np.lexsort((others, d[others]))]  # by distance, then by index
+    return tuple(sorted(int(j) for j in order[:k]))
+
+
+def neighbours_planner(scenario: Scenario) -> Planner:
+    """NBO with ``planner.neighbours: K`` (docs/model.md, 9b): agent i plans jointly its own
+    UAV and its K nearest (:func:`neighbour_set`, recomputed every step) and its own comm
+    sequence, against the other UAVs' broadcast plans shifted one step (:func:`shifted_plans`,
+    as ``shared`` does), and broadcasts its own plan.
+
+    One NLP serves every step: the frame's slots are UAV 0 the agent, 1..K its neighbours in
+    index order, K+1..N-1 the others in index order (their states at nodes 1..H the
+    parameter ``plans``, :attr:`~nbo_casadi.nbo.ProblemStructure.neighbours`); the UAVs are
+    permuted into the slots per step. With K = N - 1 no UAV is left to a broadcast plan and
+    the NLP is the joint agent frame's (:class:`~nbo_casadi.search.AgentFrame`), in the same
+    order: the joint plan. The warm start of a slot's controls: the agent's own previous plan
+    of that UAV shifted one step when it planned it, else its broadcast plan's
+    (:func:`shifted_controls`), else level flight. The memory is world-numbered: (N, H, 2)
+    planned controls, NaN for the UAVs it did not plan."""
+    K, N = scenario.neighbours, scenario.n_uavs
+    base = dc_replace(_structure(scenario), own_sensor_only=True)
+    structure = base if K >= N - 1 else dc_replace(base, shared_plans=True, neighbours=K)
+    problem = build_problem(scenario, structure)
+    n_planned = structure.n_planned
+    search = SEARCHES[scenario.search]
+    if scenario.search == "fast":
+        search = functools.partial(search, max_solves=scenario.max_solves)
+
+    def plan(view: AgentView) -> Decision:
+        near = neighbour_set(view.uav_states, view.agent, K)
+        rest = [j for j in range(N) if j != view.agent and j not in near]
+        perm = np.array([view.agent, *near, *rest], int)
+        beta = scenario.beta if view.beta is None else view.beta
+        inputs = PlanInputs(
+            view.uav_states[perm],
+            view.track_means,
+            view.track_covs,
+            view.uav_history[:, perm],
+            view.track_history,
+            np.eye(N)[0],
+            beta,
+            backup_sides=None if view.backup_sides is None else view.backup_sides[perm],
+            booked_share=scenario.booked_share,
+            other_plans=shifted_plans(view, scenario)[perm[n_planned:]] if rest else None,
+        )
+        # the warm start, slot by slot (docstring)
+        guess = np.zeros((N, scenario.horizon, 2))
+        if view.plans is not None:
+            guess = np.where(
+                [[[p is not None]] for p in view.plans], shifted_controls(view, scenario), 0.0
+            )
+        if view.previous_plan is not None:
+            old = np.asarray(view.previous_plan, float)
+            mine = np.concatenate([old[:, 1:], old[:, -1:]], axis=1)
+            guess = np.where(np.isnan(mine), guess, mine)
+        x_guess = problem.rollout(inputs.uav_states, guess[perm[:n_planned]])
+        result = search(problem, inputs, 0, view.step, x_guess)
+
+        def world(sequence: CommSequence) -> CommSequence:
+            return tuple(None if d is None else (int(perm[d[0]]), d[1]) for d in sequence)
+
+        if result.sequence is not None:
+            result.sequence = world(result.sequence)
+        result.candidates = [(world(seq), cost) for seq, cost in result.candidates]
+        decision = decide(problem, view, 0, result, x_guess)
+        memory = np.full((N, scenario.horizon, 2), np.nan)
+        memory[perm[:n_planned]] = problem.controls(decision.memory)
+        decision.memory = memory
+        if result.success:
+            decision.broadcast = BroadcastPlan(
+                view.step, problem.controls(result.x)[0], problem.states(result.x)[0]
+            )
+        return decision
+
+    return Planner("nbo", plan)
 
 
 def shared_planner(scenario: Scenario) -> Planner:

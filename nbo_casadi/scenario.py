@@ -25,7 +25,8 @@ Size caps, checked before anything is built (:func:`problem_size`):
   N(N-1)/2 H (relay links). Above :data:`MAX_NLP_BYTES` (2 GiB) the scenario is refused:
   a ``nbo`` planner holds two NLPs (world and agent frame) in each process, and a study
   runs one process per core. A ``greedy`` plan, and an ``nbo`` plan with
-  ``planner.coordination: shared``, plans one UAV and is sized as N = 1.
+  ``planner.coordination: shared``, plans one UAV and is sized as N = 1; one with
+  ``planner.neighbours: K`` plans K + 1 and is sized so.
 """
 
 from __future__ import annotations
@@ -176,6 +177,13 @@ class Scenario:
         "what an nbo agent plans: joint (every UAV's controls), shared (its own, against the "
         "others' broadcast plans)",
         choices=COORDINATIONS, model=True,
+    )  # fmt: skip
+    neighbours: int = key(
+        "planner.neighbours", int, 0,
+        "K: with coordination joint, an nbo agent plans its own UAV jointly with its K nearest "
+        "(current distance, ties to the lower index) and the others from their broadcast plans; "
+        "0 every UAV jointly; K < N (docs/model.md, 9b)",
+        bounds=(0, math.inf), model=True,
     )  # fmt: skip
     ectg: str = key(
         "planner.ectg", str, "team",
@@ -452,6 +460,12 @@ class Scenario:
         """The share of each message's update the planner books (1 - p when delay-aware)."""
         return 1.0 - self.loss_probability if self.delay_aware else 1.0
 
+    @property
+    def broadcasts_plans(self) -> bool:
+        """Whether nbo agents broadcast their plans beside their proposals (docs/model.md,
+        9b): with ``planner.coordination: shared``, or ``planner.neighbours`` K > 0."""
+        return self.coordination == "shared" or self.neighbours > 0
+
     def model_key(self) -> tuple:
         """What an NLP build depends on: every key declared ``model=True``, and the network's
         delay and loss as the plan books them (where messages are booked is structure; whether
@@ -668,6 +682,7 @@ def _check_size(
     L: int,
     form,
     coordination: str = "joint",
+    neighbours: int = 0,
 ):
     """Refuse a problem whose candidate count or NLP would not fit (module docstring)."""
     if policy == "nbo" and search == "exhaustive":
@@ -682,9 +697,11 @@ def _check_size(
                 "planner.search: fast, or a smaller H or L",
             )
     # a greedy agent plans its own UAV only, and so does a shared-plan one (the others' plans
-    # are parameters; its sensor alone is booked)
+    # are parameters; its sensor alone is booked); with planner.neighbours K, K + 1
     own_only = policy == "greedy" or (policy == "nbo" and coordination == "shared")
     n_uavs = 1 if own_only else N
+    if policy == "nbo" and neighbours:
+        n_uavs = min(neighbours + 1, N)
     size = problem_size(n_uavs, M, H, L, form)
     if size["memory_bytes"] > MAX_NLP_BYTES:
         gib = 1024**3
@@ -788,6 +805,20 @@ def parse_scenario(
             "needs sensor.max_range > 0: false alarms fall uniformly over the footprint, the "
             "disk of that radius",
         )
+    if resolved["planner.neighbours"] >= max(len(uavs), 1):
+        _fail(
+            source,
+            "planner.neighbours",
+            f"must be < N = {len(uavs)} UAVs (K = N - 1 plans every UAV jointly), got "
+            f"{resolved['planner.neighbours']}",
+        )
+    if resolved["planner.neighbours"] and resolved["planner.coordination"] != "joint":
+        _fail(
+            source,
+            "planner.neighbours",
+            "plans K UAVs jointly: it needs planner.coordination joint, got "
+            f"{resolved['planner.coordination']}",
+        )
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")
     if resolved["planner.budget_beta_max"] < resolved["planner.budget_beta_min"]:
@@ -802,6 +833,7 @@ def parse_scenario(
         resolved["planner.history"],
         resolved["solver.formulation"],
         resolved["planner.coordination"],
+        resolved["planner.neighbours"],
     )
 
     raw: dict[str, Any] = {}

@@ -15,10 +15,11 @@ Agents share nothing but messages: each :class:`Agent` owns its tracker, its obs
 and its planner memory; the only way tracking data crosses agents is :func:`deliver`. What
 every agent knows of every UAV is in :class:`World`: the states and, with a minimum
 separation, the committed backup sides and this step's proposals (the free safety
-broadcast), and with ``planner.coordination: shared`` every agent's last plan (the same free
-broadcast, docs/model.md, 9b). A wind-aware planner reads its view in the air mass of the
-mean wind (:func:`nbo_casadi.wind.air_view`); the backup protocol runs in those axes under
-any mean wind (:func:`protocol_in_air_mass`), whether the planners know it or not.
+broadcast), and with ``planner.coordination: shared`` or ``planner.neighbours`` K > 0 every
+agent's last plan (the same free broadcast, docs/model.md, 9b). A wind-aware planner reads
+its view in the air mass of the mean wind (:func:`nbo_casadi.wind.air_view`); the backup
+protocol runs in those axes under any mean wind (:func:`protocol_in_air_mass`), whether the
+planners know it or not.
 """
 
 from __future__ import annotations
@@ -105,8 +106,8 @@ class World:
     # each UAV's flight-dynamics model and autopilot (nbo_casadi.flight.fdm.FlownUAV) with
     # world.dynamics: jsbsim; None: the kinematic world
     flight: list | None = None
-    # planner.coordination shared: every agent's last broadcast plan
-    # (policies.BroadcastPlan, None where it has none); None in the joint mode
+    # planner.coordination shared or planner.neighbours K > 0: every agent's last broadcast
+    # plan (policies.BroadcastPlan, None where it has none); None in the joint mode
     plans: list | None = None
 
 
@@ -430,7 +431,7 @@ def start(
         world.speed_refs = world.uav_states[:, 2].copy()
     if s.dynamics == "jsbsim":
         world.flight = flight_start(s, world)
-    if s.coordination == "shared":  # nobody has broadcast a plan yet
+    if s.broadcasts_plans:  # nobody has broadcast a plan yet
         world.plans = [None] * s.n_uavs
     agents = [
         Agent(
