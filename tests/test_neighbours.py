@@ -286,10 +286,11 @@ def test_a_neighbours_plan_is_unchanged_when_other_agents_tracks_are_garbage(thr
 
 
 def test_the_stress_slice_keeps_the_separation_with_neighbours():
-    """The stress slice's scenes of three and four UAVs with K = 1 (one or two UAVs flying
-    their broadcast plans in each agent's NLP): the protocol checks controls, not plans."""
+    """The stress set's converging and random scenes of three and four UAVs (the first 24
+    scenes' eight) with K = 1, one or two UAVs flying their broadcast plans in each agent's
+    NLP: the protocol checks controls, not plans."""
     tool = load_tool("stress_separation")
-    scenes = tool.stress_scenes(12, seed=0, max_uavs=4)
+    scenes = tool.stress_scenes(24, seed=0, max_uavs=4)
     near = [
         (name, {**spec, "planner": {**spec["planner"], "neighbours": 1}})
         for name, spec in scenes

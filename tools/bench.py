@@ -19,9 +19,10 @@ Sections (each can be skipped, see --help):
 - scaling: fast search time per decision on generated scenes, N in {2, 3, 4, 6, 8} UAVs and
   M in {2, 4, 8} targets (exhaustive is infeasible beyond the timing section);
 - teams (the scaling section per ``planner.coordination``), on N = M teams (``shared`` to
-  64, ``joint`` to 8): each size in a fresh process with an empty compile cache, its first
-  compile (build, C code, gcc), the wall and CPU time per decision of whole steps of the
-  policy, and the process's peak memory (and gcc's);
+  64, ``joint`` to 8, ``joint`` with ``planner.neighbours`` K from ``--neighbours``): each
+  size in a fresh process with an empty compile cache, its first compile (build, C code,
+  gcc), the wall and CPU time per decision of whole steps of the policy, and the process's
+  peak memory (and gcc's);
 - separation: what the minimum UAV separation costs: the fast search's decisions on the
   snapshots of three_uav (12 steps) and generated scenes (3x4, 8x8) run with the shipped
   25 m, each decided again with ``uav.min_separation`` 0 and with the 25 m kept for gusts
@@ -342,22 +343,25 @@ def bench_scaling(sizes, steps: int) -> list:
 
 
 def team_row(args: tuple) -> dict:
-    """One N = M team of ``generated`` under ``planner.coordination``, in this (fresh)
-    process with an empty compile cache: the first compile, then every decision of
-    ``steps`` steps of the nbo policy after the first (which the compile may slow)."""
+    """One N = M team of ``generated`` under ``planner.coordination`` (and
+    ``planner.neighbours`` K), in this (fresh) process with an empty compile cache: the
+    first compile, then every decision of ``steps`` steps of the nbo policy after the first
+    (which the compile may slow)."""
     import resource
 
-    coordination, n, steps = args
+    coordination, n, k, steps = args
     from nbo_casadi.policies import make_planner
 
     with tempfile.TemporaryDirectory() as cache:
         os.environ[cc.CACHE_ENV] = cache
         set_compile(True)
-        sc = generated(n, n, steps=steps, **{"planner.coordination": coordination})
-        shared = coordination == "shared"
+        keys = {"planner.coordination": coordination, "planner.neighbours": k}
+        sc = generated(n, n, steps=steps, **keys)
+        fixed = coordination == "shared" or 0 < k < n - 1  # UAVs left to broadcast plans
         st = ProblemStructure(
-            n, n, sc.horizon, sc.history, own_sensor_only=True, shared_plans=shared
-        )
+            n, n, sc.horizon, sc.history, own_sensor_only=True, shared_plans=fixed,
+            neighbours=k if fixed else 0,
+        )  # fmt: skip
         t = time.perf_counter()
         problem = build_problem(sc, st)
         build_s = time.perf_counter() - t
@@ -380,6 +384,7 @@ def team_row(args: tuple) -> dict:
         mb = 1024.0
         return {
             "coordination": coordination,
+            "neighbours": k,
             "n_uavs": n,
             "n_targets": n,
             "build_s": build_s,
@@ -393,15 +398,21 @@ def team_row(args: tuple) -> dict:
         }
 
 
+def team_mode(row: dict) -> str:
+    """A teams row's mode: its coordination, with ``K = k`` for planner.neighbours."""
+    k = row.get("neighbours", 0)
+    return f"{row['coordination']} K={k}" if k else row["coordination"]
+
+
 def bench_teams(cases, steps: int) -> list:
-    """:func:`team_row` of each (coordination, N) in a fresh process of its own."""
+    """:func:`team_row` of each (coordination, N, K) in a fresh process of its own."""
     rows = []
     for case in cases:
         with mp.get_context("spawn").Pool(1) as pool:
             rows.append(pool.apply(team_row, ((*case, steps),)))
         r = rows[-1]
         print(
-            f"  {r['coordination']} N=M={r['n_uavs']}: compile {r['first_compile_s']:.0f} s, "
+            f"  {team_mode(r)} N=M={r['n_uavs']}: compile {r['first_compile_s']:.0f} s, "
             f"{r['median_ms']:.0f} / {r['p95_ms']:.0f} ms, {r['peak_rss_mb']:.0f} MB",
             flush=True,
         )
@@ -703,7 +714,7 @@ def report(res: dict) -> str:
     if "teams" in res:
         rows = [
             [
-                r["coordination"],
+                team_mode(r),
                 r["n_uavs"],
                 "yes" if r["compiled"] else "no",
                 f"{r['first_compile_s']:.1f}",
@@ -844,6 +855,13 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--joint-max", type=int, default=8, help="largest N = M run with coordination joint"
     )
+    ap.add_argument(
+        "--neighbours",
+        type=int,
+        nargs="*",
+        default=[],
+        help="planner.neighbours K of extra joint rows in the teams section (each N > K)",
+    )
     args = ap.parse_args(argv)
     if args.only is not None:
         args.skip = [name for name in SECTIONS if name not in args.only]
@@ -895,9 +913,10 @@ def main(argv=None) -> int:
         res["scaling"] = bench_scaling(sizes, 2 if q else 3)
     if "teams" not in args.skip:
         sizes = [2, 4] if q else args.team_sizes
-        teams = [("shared", n) for n in sizes] + [
-            ("joint", n) for n in sizes if n <= args.joint_max
+        teams = [("shared", n, 0) for n in sizes] + [
+            ("joint", n, 0) for n in sizes if n <= args.joint_max
         ]
+        teams += [("joint", n, k) for k in args.neighbours for n in sizes if 0 < k < n]
         res["teams"] = bench_teams(teams, 2 if q else 3)
     if "separation" not in args.skip:
         scenes = (
