@@ -305,3 +305,40 @@ def test_the_stress_slice_keeps_the_separation_with_neighbours():
             assert r["violations"] == 0 and r["uncertified_steps"] == 0, r
             assert r["min_distance"] >= 25.0 - 1e-6, r
     assert min(r["min_distance"] for r in rows) < 3 * 25.0
+
+
+def test_the_neighbours_scorer_splits_off_the_comm_cost_exactly(three_uav):
+    """Four UAVs, K = 1 (two fixed UAVs, whose links are summed outside the graph): the
+    numpy comm costs are the NLP's comm term to the bit with every relay link used, and the
+    scorer's split J is the true cost of each sequence at a fixed trajectory."""
+    from nbo_casadi.search import SequenceScorer, true_cost
+
+    sc = _k(_four_uav(replace(three_uav, **{"planner.beta": 30.0})), 1)
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True, neighbours=1)
+    problem = build_problem(sc, st)
+    state = start(sc)
+    advance(state)
+    sense_and_track(state)
+    view = views(state)[3]  # UAV 3 plans with 2; 0 and 1 fly their plans
+    assert neighbour_set(view.uav_states, 3, 1) == (2,)
+    perm = np.array([3, 2, 0, 1])
+    inputs = PlanInputs(
+        view.uav_states[perm], view.track_means, view.track_covs, view.uav_history[:, perm],
+        view.track_history, np.eye(N)[0], sc.beta, other_plans=shifted_plans(view, sc)[[0, 1]],
+    )  # fmt: skip
+    rng = np.random.default_rng(5)
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (2, H, 2)))
+    positions = problem.positions(x, problem.pack_params(inputs, CommParams.none(st)))
+    comm = encode_comm(st, 0, ((1, 0), (2, 1), (3, 0), None, (3, 1), (2, 0)), positions, 1e9)
+    relays = CommParams(comm.weights, np.ones_like(comm.link_use), comm.no_path)
+    p = problem.pack_params(inputs, relays)
+    want = np.asarray(problem.cost_terms(x, p)[1]).ravel()
+    assert np.array_equal(problem.comm_costs(x, p), want) and want.min() > 0
+    scorer = SequenceScorer(problem, inputs, 0, view.step, x)
+    assert scorer.split
+    batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
+    got = scorer.evaluate(batch)
+    costs = [true_cost(problem, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
+    assert len({round(c, 6) for c in costs}) > 6  # the sequences cost differently
+    np.testing.assert_allclose(got, costs, rtol=1e-12, atol=1e-9)
