@@ -126,23 +126,6 @@ def separation_block(scenario, structure, state, P: dict) -> SeparationBlock:
     buffer = PLAN_BUFFER + 2.0 * centre_uncertainty(scenario)
     slack = ca.SX.sym("separation_slack", len(rows_))
     sigma = SLACK_SCALE * slack
-    if structure.shared_plans and structure.n_obstacles == 0:
-        ends = [(state(r.a, r.node), state(r.b, 0 if r.kind != "plan" else r.node)) for r in rows_]
-        row_fn = _row_function(scenario, reach, buffer).map(
-            "nbo_separation_rows", "serial", len(rows_), [], [], {"never_inline": True}
-        )
-        rows, margin, least = row_fn(
-            ca.horzcat(*[a for a, _ in ends]),
-            ca.horzcat(*[b for _, b in ends]),
-            ca.horzcat(*[P["sides"][r.a] for r in rows_]),
-            ca.horzcat(*[P["sides"][r.b] for r in rows_]),
-            ca.horzcat(*[position0(r.a) for r in rows_]),
-            ca.horzcat(*[position0(r.b) for r in rows_]),
-            ca.horzcat(*[weight(r) for r in rows_]),
-        )
-        report = {"margin": margin.T, "weight": ca.vertcat(*[weight(r) for r in rows_])}
-        report["least_slack"] = least.T
-        return SeparationBlock(slack, rows.T + sigma, SEPARATION_PENALTY * ca.sum1(sigma), report)
     g, out = [], {k: [] for k in SEPARATION_OUTPUTS}
     for n, row in enumerate(rows_):
         (c_a, r_a) = disk(row.a, row.node)
@@ -156,26 +139,6 @@ def separation_block(scenario, structure, state, P: dict) -> SeparationBlock:
         out["least_slack"].append(w * ca.fmax(0.0, buffer - margin) / scale)
     report = {k: ca.vertcat(*v) for k, v in out.items()}
     return SeparationBlock(slack, ca.vertcat(*g), SEPARATION_PENALTY * ca.sum1(sigma), report)
-
-
-def _row_function(scenario, reach: float, buffer: float) -> ca.Function:
-    """One row of :func:`separation_block` as a CasADi function of (UAV a's state, b's
-    state, their sides, their positions now, the row's weight) -> (w (margin - buffer) /
-    c, margin, the least slack): the shared-plan frame maps it over the rows, so that its
-    code and its derivatives' are generated once, not once per other UAV and node."""
-    s = scenario.min_separation
-    sa, sb = ca.SX.sym("state_a", 4), ca.SX.sym("state_b", 4)
-    side_a, side_b, w = ca.SX.sym("side_a"), ca.SX.sym("side_b"), ca.SX.sym("w")
-    p0a, p0b = ca.SX.sym("p0_a", 2), ca.SX.sym("p0_b", 2)
-    (c_a, r_a), (c_b, r_b) = backup_disk(sa, side_a, scenario), backup_disk(sb, side_b, scenario)
-    margin = ca.sqrt(ca.sumsqr(c_a - c_b) + 1e-6) - r_a - r_b - s
-    scale = s + ca.fmax(0.0, ca.norm_2(p0a - p0b) - reach)
-    return ca.Function(
-        "nbo_separation_row",
-        [sa, sb, side_a, side_b, p0a, p0b, w],
-        [w * (margin - buffer) / scale, margin, w * ca.fmax(0.0, buffer - margin) / scale],
-        {"never_inline": True},
-    )
 
 
 def closest_point(r0, r1):
