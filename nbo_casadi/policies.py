@@ -302,21 +302,10 @@ def neighbours_planner(scenario: Scenario) -> Planner:
             guess = np.where(np.isnan(mine), guess, mine)
         x_guess = problem.rollout(inputs.uav_states, guess[perm[:n_planned]])
         result = search(problem, inputs, 0, view.step, x_guess)
-
-        def world(sequence: CommSequence) -> CommSequence:
-            return tuple(None if d is None else (int(perm[d[0]]), d[1]) for d in sequence)
-
-        if result.sequence is not None:
-            result.sequence = world(result.sequence)
-        result.candidates = [(world(seq), cost) for seq, cost in result.candidates]
-        decision = decide(problem, view, 0, result, x_guess)
+        decision = frame_decision(problem, view, perm, result, x_guess)
         memory = np.full((N, scenario.horizon, 2), np.nan)
         memory[perm[:n_planned]] = problem.controls(decision.memory)
         decision.memory = memory
-        if result.success:
-            decision.broadcast = BroadcastPlan(
-                view.step, problem.controls(result.x)[0], problem.states(result.x)[0]
-            )
         return decision
 
     return Planner("nbo", plan)
@@ -355,21 +344,29 @@ def shared_planner(scenario: Scenario) -> Planner:
         )
         x_guess = problem.initial_guess(inputs.uav_states, view.previous_plan)
         result = search(problem, inputs, 0, view.step, x_guess)
-
-        def world(sequence: CommSequence) -> CommSequence:
-            return tuple(None if d is None else (int(perm[d[0]]), d[1]) for d in sequence)
-
-        if result.sequence is not None:
-            result.sequence = world(result.sequence)
-        result.candidates = [(world(seq), cost) for seq, cost in result.candidates]
-        decision = decide(problem, view, 0, result, x_guess)
-        if result.success:
-            decision.broadcast = BroadcastPlan(
-                view.step, problem.controls(result.x)[0], problem.states(result.x)[0]
-            )
-        return decision
+        return frame_decision(problem, view, perm, result, x_guess)
 
     return Planner("nbo", plan)
+
+
+def frame_decision(problem, view: AgentView, perm: np.ndarray, result, x_guess) -> Decision:
+    """:func:`decide` for a plan made in a broadcasting agent frame, whose UAV j is world UAV
+    ``perm[j]`` (the agent first): the comm sequences back in world numbering, and with a
+    successful solve the agent's own planned controls and states broadcast
+    (:attr:`Decision.broadcast`)."""
+
+    def world(sequence: CommSequence) -> CommSequence:
+        return tuple(None if d is None else (int(perm[d[0]]), d[1]) for d in sequence)
+
+    if result.sequence is not None:
+        result.sequence = world(result.sequence)
+    result.candidates = [(world(seq), cost) for seq, cost in result.candidates]
+    decision = decide(problem, view, 0, result, x_guess)
+    if result.success:
+        decision.broadcast = BroadcastPlan(
+            view.step, problem.controls(result.x)[0], problem.states(result.x)[0]
+        )
+    return decision
 
 
 def _structure(scenario: Scenario, n_uavs: int | None = None) -> ProblemStructure:
