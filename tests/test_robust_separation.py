@@ -190,6 +190,54 @@ def test_the_lagged_backup_disk_holds_the_whole_backup_flight(two_uav):
                 assert np.linalg.norm(s[0:2] - np.ravel(centre)) <= radius
 
 
+def _rolled_out_disk(state, side, sc, bank, ref):
+    """The lagged backup disk by its definition: flown_step, one step at a time, until the
+    lags settle; the settled state's calm disk, widened to the farthest position."""
+    from nbo_casadi.kinematics import flown_step
+
+    command = np.array([0.0, side * sc.phi_max])
+    s, positions = np.asarray(state, float), [np.asarray(state, float)[0:2]]
+    while abs(bank - command[1]) > backup.LAG_SETTLED or abs(s[2] - ref) > backup.LAG_SETTLED:
+        s, bank, ref = flown_step(s, command, sc, None, bank, ref)
+        positions.append(s[0:2])
+    centre, rho = backup.backup_disk(s, side, sc)
+    far = max(float(np.hypot(*(p - np.ravel(centre)))) for p in positions)
+    return centre, max(rho, far) + 1e-6
+
+
+def test_the_lagged_backup_disk_is_the_flown_step_rollout_to_the_bit_and_its_lookup_too(two_uav):
+    """flown_backup_disk's written-out rollout gives flown_step's disk to the last bit, on a
+    first call and on a repeated one (the lookup), and a caller's edit of the returned centre
+    does not reach the next caller."""
+    rng = np.random.default_rng(11)
+    backup._FLOWN_DISKS.clear()
+    for tau_phi, tau_v in ((0.5, 0.0), (2.0, 0.0), (0.0, 2.0), (1.5, 1.0), (0.05, 0.3)):
+        sc = replace(
+            two_uav,
+            **{
+                "uav.min_separation": S,
+                "uav.bank_time_constant": tau_phi,
+                "uav.speed_time_constant": tau_v,
+            },
+        )
+        for _ in range(40):
+            s = np.array([*rng.normal(0, 300, 2), rng.uniform(sc.v_min, sc.v_max), rng.normal()])
+            bank, ref = rng.uniform(-sc.phi_max, sc.phi_max), rng.uniform(sc.v_min, sc.v_max)
+            if rng.random() < 0.2:  # some starts already settled: no rollout step
+                bank, ref = sc.phi_max, s[2]
+            side = int(rng.choice([1, -1]))
+            want_c, want_r = _rolled_out_disk(s, side, sc, bank, ref)
+            for _ in range(2):
+                centre, radius = backup.flown_backup_disk(s, side, sc, bank, ref)
+                assert radius == want_r and np.ravel(centre).tobytes() == want_c.tobytes()
+                centre[0] += 1e3
+    other = replace(sc, **{"uav.bank_time_constant": 0.7})  # the limits are in the key
+    assert (
+        backup.flown_backup_disk(s, side, other, bank, ref)[1]
+        == _rolled_out_disk(s, side, other, bank, ref)[1]
+    )
+
+
 def test_with_bank_lag_the_lag_aware_protocol_keeps_s_and_the_lag_free_one_does_not(three_uav):
     """three_uav with a 0.5 s bank lag: the protocol that flies the known lag keeps every
     step s apart (recomputed from the logged states); the lag-free one comes within 6 m."""
