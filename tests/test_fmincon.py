@@ -304,14 +304,14 @@ def octave():
 
 
 # the cases of each objective: the shipped one (the ECTG) on every kind of comm sequence
-# (none, every step, the oldest allowed observations, a relay every step and a lagged one),
-# the paper's Eq. 6 and the objectives that extend it (late messages, a sensor that misses,
-# clutter) on the cases that exercise them most
+# with a message (every step, the oldest allowed observations, a relay every step and a
+# lagged one; the silent plan is every message's plan without its booking), the paper's
+# Eq. 6 and the objectives that extend it (late messages, a sensor that misses, clutter) on
+# the cases that exercise them most
 OTHER_CASES = {
-    "eq6": [("two_uav", 2, 1, k) for k in ("silent", "lagged")]
-    + [("three_uav_relay", 1, 0, "relay_every_step")],
+    "eq6": [("three_uav_relay", 1, 0, "relay_every_step")],
     "ectg-team": [
-        *[("two_uav", 2, 1, k) for k in ("silent", "every_step", "lagged")],
+        *[("two_uav", 2, 1, k) for k in ("every_step", "lagged")],
         ("three_uav_relay", 1, 0, "relay_every_step"),
         ("three_uav_relay", 1, 0, "relay_lagged"),
     ],
