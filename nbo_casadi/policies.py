@@ -277,19 +277,7 @@ def neighbours_planner(scenario: Scenario) -> Planner:
         near = neighbour_set(view.uav_states, view.agent, K)
         rest = [j for j in range(N) if j != view.agent and j not in near]
         perm = np.array([view.agent, *near, *rest], int)
-        beta = scenario.beta if view.beta is None else view.beta
-        inputs = PlanInputs(
-            view.uav_states[perm],
-            view.track_means,
-            view.track_covs,
-            view.uav_history[:, perm],
-            view.track_history,
-            np.eye(N)[0],
-            beta,
-            backup_sides=None if view.backup_sides is None else view.backup_sides[perm],
-            booked_share=scenario.booked_share,
-            other_plans=shifted_plans(view, scenario)[perm[n_planned:]] if rest else None,
-        )
+        inputs = frame_inputs(view, scenario, perm, n_planned)
         # the warm start, slot by slot (docstring)
         guess = np.zeros((N, scenario.horizon, 2))
         if view.plans is not None:
@@ -327,26 +315,33 @@ def shared_planner(scenario: Scenario) -> Planner:
     def plan(view: AgentView) -> Decision:
         N = len(view.uav_states)
         perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
-        beta = scenario.beta if view.beta is None else view.beta
-        sense = np.zeros(N)
-        sense[0] = 1.0
-        inputs = PlanInputs(
-            view.uav_states[perm],
-            view.track_means,
-            view.track_covs,
-            view.uav_history[:, perm],
-            view.track_history,
-            sense,
-            beta,
-            backup_sides=None if view.backup_sides is None else view.backup_sides[perm],
-            booked_share=scenario.booked_share,
-            other_plans=shifted_plans(view, scenario)[perm[1:]],
-        )
+        inputs = frame_inputs(view, scenario, perm, 1)
         x_guess = problem.initial_guess(inputs.uav_states, view.previous_plan)
         result = search(problem, inputs, 0, view.step, x_guess)
         return frame_decision(problem, view, perm, result, x_guess)
 
     return Planner("nbo", plan)
+
+
+def frame_inputs(view: AgentView, scenario: Scenario, perm: np.ndarray, n_planned: int):
+    """The :class:`PlanInputs` of a plan made in a broadcasting agent frame, whose UAV j is
+    world UAV ``perm[j]`` (the agent first, then its ``n_planned - 1`` jointly planned
+    UAVs): only the agent's own sensing booked, and the UAVs after the planned ones taken
+    from their broadcast plans shifted a step (:func:`shifted_plans`; None when every UAV
+    is planned)."""
+    rest = perm[n_planned:]
+    return PlanInputs(
+        view.uav_states[perm],
+        view.track_means,
+        view.track_covs,
+        view.uav_history[:, perm],
+        view.track_history,
+        np.eye(len(perm))[0],
+        scenario.beta if view.beta is None else view.beta,
+        backup_sides=None if view.backup_sides is None else view.backup_sides[perm],
+        booked_share=scenario.booked_share,
+        other_plans=shifted_plans(view, scenario)[rest] if len(rest) else None,
+    )
 
 
 def frame_decision(problem, view: AgentView, perm: np.ndarray, result, x_guess) -> Decision:
