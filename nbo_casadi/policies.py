@@ -182,15 +182,14 @@ def decide(
 
 def nbo_planner(scenario: Scenario) -> Planner:
     """Dec-POMDP NBO: each agent plans all UAVs' kinematics and its own communication (with
-    ``planner.coordination: shared``, :func:`shared_planner`)."""
+    ``planner.coordination: shared``, :func:`shared_planner`; with ``planner.neighbours``,
+    :func:`neighbours_planner`)."""
     if scenario.coordination == "shared":
         return shared_planner(scenario)
     if scenario.neighbours > 0:
         return neighbours_planner(scenario)
     problem = build_problem(scenario, _structure(scenario))
-    search = SEARCHES[scenario.search]
-    if scenario.search == "fast":
-        search = functools.partial(search, max_solves=scenario.max_solves)
+    search = _search(scenario)
 
     def plan(view: AgentView) -> Decision:
         # own measurements only ...
@@ -269,9 +268,7 @@ def neighbours_planner(scenario: Scenario) -> Planner:
     structure = base if K >= N - 1 else dc_replace(base, shared_plans=True, neighbours=K)
     problem = build_problem(scenario, structure)
     n_planned = structure.n_planned
-    search = SEARCHES[scenario.search]
-    if scenario.search == "fast":
-        search = functools.partial(search, max_solves=scenario.max_solves)
+    search = _search(scenario)
 
     def plan(view: AgentView) -> Decision:
         near = neighbour_set(view.uav_states, view.agent, K)
@@ -308,9 +305,7 @@ def shared_planner(scenario: Scenario) -> Planner:
     broadcast with the decision (:attr:`Decision.broadcast`)."""
     structure = dc_replace(_structure(scenario), own_sensor_only=True, shared_plans=True)
     problem = build_problem(scenario, structure)
-    search = SEARCHES[scenario.search]
-    if scenario.search == "fast":
-        search = functools.partial(search, max_solves=scenario.max_solves)
+    search = _search(scenario)
 
     def plan(view: AgentView) -> Decision:
         N = len(view.uav_states)
@@ -362,6 +357,15 @@ def frame_decision(problem, view: AgentView, perm: np.ndarray, result, x_guess) 
             view.step, problem.controls(result.x)[0], problem.states(result.x)[0]
         )
     return decision
+
+
+def _search(scenario: Scenario):
+    """The scenario's comm search (``planner.search``), the fast one with its budget of
+    ``planner.max_solves`` NLP solves."""
+    search = SEARCHES[scenario.search]
+    if scenario.search == "fast":
+        search = functools.partial(search, max_solves=scenario.max_solves)
+    return search
 
 
 def _structure(scenario: Scenario, n_uavs: int | None = None) -> ProblemStructure:
