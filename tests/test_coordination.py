@@ -161,15 +161,16 @@ def test_the_shared_nlp_is_the_joint_nlp_with_the_others_controls_fixed(separati
     assert compared == 3 * N
 
 
-def test_the_shared_solve_is_the_joint_solve_with_the_others_fixed(three_uav):
-    """The optimum of the shared NLP is the joint NLP's optimum over the agent's controls
-    with the other UAVs' controls and states held fixed by their bounds."""
-    sc = three_uav
+def held_joint_solve(sc, frame: ProblemStructure, sequence):
+    """Agent 1 at step 0 of ``sc``, planning in the broadcasting ``frame`` (its first
+    ``frame.n_planned`` UAVs planned, the rest from fixed plans), and the joint agent-frame
+    NLP with those UAVs' controls and states held by their bounds, both on the comm
+    ``sequence``: (frame problem, its solve, its p, joint problem, the joint optimum, its
+    p)."""
     N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
     joint = build_problem(sc, ProblemStructure(N, M, H, L, own_sensor_only=True))
-    shared = build_problem(
-        _shared(sc), ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
-    )
+    near = build_problem(sc, frame)
+    n = frame.n_planned
     state = start(sc)
     sense_and_track(state)
     view = views(state)[1]
@@ -182,15 +183,13 @@ def test_the_shared_solve_is_the_joint_solve_with_the_others_fixed(three_uav):
         s0, view.track_means, view.track_covs, view.uav_history[:, perm],
         view.track_history, np.eye(N)[0], 1.0,
     )  # fmt: skip
-    inputs = dc_replace(base, other_plans=states[1:])
-    positions = joint.positions(
-        joint.pack_x(controls, states), joint.pack_params(base, CommParams.none(joint.structure))
-    )
-    comm = encode_comm(joint.structure, 0, ((1, 0),) + (None,) * (H - 1), positions, 1e9)
-    p_joint, p_shared = joint.pack_params(base, comm), shared.pack_params(inputs, comm)
+    inputs = dc_replace(base, other_plans=states[n:])
     x0 = joint.pack_x(controls, states)
+    positions = joint.positions(x0, joint.pack_params(base, CommParams.none(joint.structure)))
+    comm = encode_comm(joint.structure, 0, sequence, positions, 1e9)
+    p_joint, p_near = joint.pack_params(base, comm), near.pack_params(inputs, comm)
     lbx, ubx = joint.lbx.copy(), joint.ubx.copy()
-    for j in range(1, N):
+    for j in range(n, N):
         for group in (f"controls[{j}]", f"states[{j}]"):
             a, b = joint.x_groups[group]
             lbx[a:b] = ubx[a:b] = x0[a:b]
@@ -198,7 +197,19 @@ def test_the_shared_solve_is_the_joint_solve_with_the_others_fixed(three_uav):
         x0=joint.nlp_x0(x0, p_joint), p=p_joint, lbx=lbx, ubx=ubx, lbg=joint.lbg, ubg=joint.ubg
     )
     x_joint = np.asarray(sol["x"]).ravel()[: joint.n_x]
-    got = shared.solve(p_shared, shared.pack_x(controls[:1], states[:1]))
+    got = near.solve(p_near, near.pack_x(controls[:n], states[:n]))
+    return near, got, p_near, joint, x_joint, p_joint
+
+
+def test_the_shared_solve_is_the_joint_solve_with_the_others_fixed(three_uav):
+    """The optimum of the shared NLP is the joint NLP's optimum over the agent's controls
+    with the other UAVs' controls and states held fixed by their bounds."""
+    sc = three_uav
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    frame = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
+    shared, got, p_shared, joint, x_joint, p_joint = held_joint_solve(
+        _shared(sc), frame, ((1, 0),) + (None,) * (H - 1)
+    )
     assert got.success
     # the last control moves no planned position (Euler: node H's position is set by node
     # H - 1's speed and heading), so the cost does not fix it: compared up to it

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from nbo_casadi.cli import solve_main
-from nbo_casadi.kinematics import uav_step_clipped
 from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem, encode_comm
 from nbo_casadi.policies import (
     BroadcastPlan,
@@ -21,6 +20,8 @@ from nbo_casadi.simulation import act, advance, plan_all, run, sense_and_track, 
 
 from .conftest import SCENARIOS, load_tool
 from .test_cli import tiny_file
+from .test_coordination import _rollout, held_joint_solve
+from .test_separation import assert_slice_kept_s
 from .test_simulation import plan_signature
 
 
@@ -33,14 +34,6 @@ def _four_uav(sc):
     data = sc.to_dict()
     fourth = {"x": 450.0, "y": -250.0, "speed": 20.0, "heading_deg": 100.0}
     return replace(sc, uavs=[*data["uavs"], fourth], n_uavs=4)
-
-
-def _rollout(sc, state, controls):
-    out = []
-    for u in controls:
-        state = uav_step_clipped(state, u, sc.T, sc.g, sc.v_min, sc.v_max)
-        out.append(state)
-    return np.array(out)
 
 
 # ----- the key -------------------------------------------------------------------------------
@@ -191,36 +184,14 @@ def test_the_neighbours_solve_is_the_joint_solve_with_the_others_held(three_uav)
     neighbour's controls with the third UAV's controls and states held by their bounds."""
     sc = _k(three_uav, 1)
     N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
-    joint = build_problem(sc, ProblemStructure(N, M, H, L, own_sensor_only=True))
-    st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True, neighbours=1)
-    near = build_problem(sc, st)
     state = start(sc)
     sense_and_track(state)
-    view = views(state)[1]  # UAV 1 between 0 and 2 (a tie: 0 is its neighbour)
-    assert neighbour_set(view.uav_states, 1, 1) == (0,)
-    perm = np.array([1, 0, 2])
-    s0 = view.uav_states[perm]
-    controls = np.zeros((N, H, 2))
-    controls[1, :, 1], controls[2, :, 0] = 0.2, 1.0
-    states = np.array([_rollout(sc, s0[j], controls[j]) for j in range(N)])
-    base = PlanInputs(
-        s0, view.track_means, view.track_covs, view.uav_history[:, perm],
-        view.track_history, np.eye(N)[0], 1.0,
-    )  # fmt: skip
-    inputs = dc_replace(base, other_plans=states[2:])
-    x0 = joint.pack_x(controls, states)
-    positions = joint.positions(x0, joint.pack_params(base, CommParams.none(st)))
-    comm = encode_comm(st, 0, ((1, 0), None, (2, 0)) + (None,) * (H - 3), positions, 1e9)
-    p_joint, p_near = joint.pack_params(base, comm), near.pack_params(inputs, comm)
-    lbx, ubx = joint.lbx.copy(), joint.ubx.copy()
-    for group in ("controls[2]", "states[2]"):
-        a, b = joint.x_groups[group]
-        lbx[a:b] = ubx[a:b] = x0[a:b]
-    sol = joint.solver(
-        x0=joint.nlp_x0(x0, p_joint), p=p_joint, lbx=lbx, ubx=ubx, lbg=joint.lbg, ubg=joint.ubg
+    view = views(state)[1]
+    assert neighbour_set(view.uav_states, 1, 1) == (0,)  # UAV 1 between 0 and 2: a tie
+    frame = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True, neighbours=1)
+    near, got, p_near, joint, x_joint, p_joint = held_joint_solve(
+        sc, frame, ((1, 0), None, (2, 0)) + (None,) * (H - 3)
     )
-    x_joint = np.asarray(sol["x"]).ravel()[: joint.n_x]
-    got = near.solve(p_near, near.pack_x(controls[:2], states[:2]))
     assert got.success
     # the last control moves no planned position: compared up to it
     np.testing.assert_allclose(
@@ -298,13 +269,7 @@ def test_the_stress_slice_keeps_the_separation_with_neighbours():
     ]
     assert len(near) == 8
     rows = [tool.run_scene((name, spec, "nbo", 8, 3)) for name, spec in near]
-    assert sum(r["recoverable"] for r in rows) >= 6
-    for r in rows:
-        assert r["error"] is None, r
-        if r["recoverable"]:
-            assert r["violations"] == 0 and r["uncertified_steps"] == 0, r
-            assert r["min_distance"] >= 25.0 - 1e-6, r
-    assert min(r["min_distance"] for r in rows) < 3 * 25.0
+    assert_slice_kept_s(rows, recoverable=6)
 
 
 def test_the_neighbours_scorer_splits_off_the_comm_cost_exactly(three_uav):

@@ -363,7 +363,14 @@ def test_the_stress_slice_keeps_the_separation_with_shared_plans():
         for name, spec in scenes
     ]
     rows = [tool.run_scene((name, spec, "nbo", 8, 3)) for name, spec in shared]
-    assert sum(r["recoverable"] for r in rows) >= 10
+    assert_slice_kept_s(rows, recoverable=10)
+
+
+def assert_slice_kept_s(rows: list, recoverable: int) -> None:
+    """Stress-slice rows (tools/stress_separation.py ``run_scene``): no error, at least
+    ``recoverable`` recoverable starts, each with no step and no pair below s, and the
+    scenes bringing the UAVs within 3 s."""
+    assert sum(r["recoverable"] for r in rows) >= recoverable
     for r in rows:
         assert r["error"] is None, r
         if r["recoverable"]:
