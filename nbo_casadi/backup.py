@@ -52,7 +52,7 @@ import numpy as np
 
 from . import loiter
 from .backend import column, ops
-from .kinematics import flown_step, lag_coefficient, uav_step_clipped
+from .kinematics import flown_step, uav_step_clipped
 
 # m: a committed pair counts as certified down to this margin (the backup's recomputed disk
 # differs from the committed one by rounding only); a proposal needs margin >= 0
@@ -178,39 +178,18 @@ _FLOWN_DISKS: dict = {}
 
 
 def _flown_backup_disk(s: np.ndarray, side: int, sc, b: float, ref: float):
-    """:func:`flown_backup_disk` computed: the rollout of flown_step (no drift) under the
-    backup command, written out with flown_step's operations in its order, so each step is
-    flown_step's to the bit (tests/test_robust_separation.py checks it against flown_step)."""
-    phi = float(np.array([0.0, side * sc.phi_max])[1])
-    T, g, tau_phi = sc.T, sc.g, sc.bank_time_constant
-    a_phi = lag_coefficient(T, tau_phi)
-    a_v = lag_coefficient(T, sc.speed_time_constant)
-    v_min, v_max = sc.v_min, sc.v_max
-    cos, sin, tan = np.cos, np.sin, np.tan
-    x, y, V, theta = s[0], s[1], s[2], s[3]
-    xs, ys = [x], [y]
+    """:func:`flown_backup_disk` computed: the backup command rolled out by flown_step."""
+    command = np.array([0.0, side * sc.phi_max])
+    positions = [s[0:2]]
     for _ in range(MAX_LAG_STEPS):
-        if abs(b - phi) <= LAG_SETTLED and abs(V - ref) <= LAG_SETTLED:
+        if abs(b - command[1]) <= LAG_SETTLED and abs(s[2] - ref) <= LAG_SETTLED:
             break
-        # flown_step(s, (0, phi), sc, None, b, ref): uav_step with the step's mean bank
-        mean_bank = phi
-        if a_phi > 0:
-            mean_bank = phi + (b - phi) * (tau_phi / T) * (1.0 - a_phi)
-        x, y, theta = (
-            x + V * T * cos(theta),
-            y + V * T * sin(theta),
-            theta + g * T * tan(np.float64(mean_bank)) / V,
-        )
-        ref = float(np.clip(ref + 0.0 * T, v_min, v_max))
-        V = np.float64(ref + (V - ref) * a_v)
-        b = phi + (b - phi) * a_phi
-        xs.append(x)
-        ys.append(y)
+        s, b, ref = flown_step(s, command, sc, None, b, ref)
+        positions.append(s[0:2])
     else:
         raise ValueError(f"the backup's lags did not settle in {MAX_LAG_STEPS} steps")
-    centre, rho = backup_disk(np.array([x, y, V, theta], dtype=float), side, sc)
-    cx, cy = centre[0], centre[1]
-    far = max(float(np.hypot(px - cx, py - cy)) for px, py in zip(xs, ys, strict=True))
+    centre, rho = backup_disk(s, side, sc)
+    far = max(float(np.hypot(*(p - np.ravel(centre)))) for p in positions)
     return centre, max(rho, far) + 1e-6
 
 

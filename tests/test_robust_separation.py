@@ -206,9 +206,9 @@ def _rolled_out_disk(state, side, sc, bank, ref):
 
 
 def test_the_lagged_backup_disk_is_the_flown_step_rollout_to_the_bit_and_its_lookup_too(two_uav):
-    """flown_backup_disk's written-out rollout gives flown_step's disk to the last bit, on a
-    first call and on a repeated one (the lookup), and a caller's edit of the returned centre
-    does not reach the next caller."""
+    """flown_backup_disk gives the flown_step rollout's disk to the last bit, on a first call
+    and on a repeated one (the lookup), and a caller's edit of the returned centre does not
+    reach the next caller."""
     rng = np.random.default_rng(11)
     backup._FLOWN_DISKS.clear()
     for tau_phi, tau_v in ((0.5, 0.0), (2.0, 0.0), (0.0, 2.0), (1.5, 1.0), (0.05, 0.3)):
