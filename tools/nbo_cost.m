@@ -25,17 +25,22 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
   T = d.T;
   F = eye (4);  F(1, 3) = T;  F(2, 4) = T;
   Q = d.q_tilde * [T^3/3, 0, T^2/2, 0; 0, T^3/3, 0, T^2/2; T^2/2, 0, T, 0; 0, T^2/2, 0, T];
-  Hm = [eye(2), zeros(2)];
 
-  traj = zeros (H + 1, N, 4);           % traj(n + 1, j, :) = state of UAV j at node n
+  % UAV positions at every node the cost reads: ux(n + L + 1, j) for n = -L..H (n < 0: the
+  % known history, d.uav_history is L x N x 2)
+  ux = zeros (H + L + 1, N);  uy = zeros (H + L + 1, N);
+  if L > 0
+    ux(1:L, :) = reshape (d.uav_history(:, :, 1), L, N);
+    uy(1:L, :) = reshape (d.uav_history(:, :, 2), L, N);
+  end
   for j = 1:N
     s = d.uav_states(j, :);
-    traj(1, j, :) = s;
+    ux(L + 1, j) = s(1);  uy(L + 1, j) = s(2);
     for k = 1:H
       f = u(j, k, 1);  phi = u(j, k, 2);
       s = [s(1) + s(3) * T * cos(s(4)), s(2) + s(3) * T * sin(s(4)), ...
            min(max(s(3) + f * T, d.v_min), d.v_max), s(4) + d.g * T * tan(phi) / s(3)];
-      traj(k + 1, j, :) = s;
+      ux(L + k + 1, j) = s(1);  uy(L + k + 1, j) = s(2);
     end
   end
 
@@ -46,18 +51,10 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
     if g == 0
       continue;
     end
-    W = inf (N);
-    for a = 1:N
-      W(a, a) = 0;
-      for b = 1:N
-        if a != b
-          dist = norm (uav_xy (traj, d, a, k - 1) - uav_xy (traj, d, b, k - 1));
-          if dist < d.comm_range
-            W(a, b) = dist;
-          end
-        end
-      end
-    end
+    x = ux(L + k, :);  y = uy(L + k, :);   % node k - 1
+    W = sqrt ((x' - x).^2 + (y' - y).^2);
+    W(W >= d.comm_range) = inf;
+    W(1:N + 1:end) = 0;
     for c = 1:N
       W = min (W, W(:, c) + W(c, :));
     end
@@ -66,38 +63,51 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
     end
   end
 
+  % every sensor geometry the cost reads, once: target m at node n (n < 0: its known
+  % history) seen from UAV j at node n, for n = -L..H (row n + L + 1)
+  nodes = H + L + 1;
+  xi = zeros (M, 4, H + 1);             % xi(m, :, n + 1): track m's predicted mean at node n
+  xi(:, :, 1) = d.track_means;
+  for n = 1:H
+    xi(:, :, n + 1) = xi(:, :, n) * F';
+  end
+  tx = zeros (nodes, M);  ty = zeros (nodes, M);
+  if L > 0
+    tx(1:L, :) = reshape (d.track_history(:, :, 1), L, M);
+    ty(1:L, :) = reshape (d.track_history(:, :, 2), L, M);
+  end
+  tx(L + 1:end, :) = reshape (xi(:, 1, :), M, H + 1)';
+  ty(L + 1:end, :) = reshape (xi(:, 2, :), M, H + 1)';
+  [R11, R12, R22, PD] = sensor_geometry (tx, ty, ux, uy, d);
+
   trace_terms = zeros (M, H);
   ectg_terms = zeros (M, 1);
   for m = 1:M
-    xi = zeros (H + 1, 4);
-    xi(1, :) = d.track_means(m, :);
-    for n = 1:H
-      xi(n + 1, :) = (F * xi(n, :)')';
-    end
     P = reshape (d.track_covs(m, :, :), 4, 4);
     for k = 1:H                         % plan step k - 1
       P = F * P * F' + Q;
       for j = 1:N
         if d.sense(j)
-          txy = xi(k + 1, 1:2);  uxy = uav_xy (traj, d, j, k);  R = sensor_cov (txy, uxy, d);
+          R = [R11(L + k + 1, m, j), R12(L + k + 1, m, j); R12(L + k + 1, m, j), R22(L + k + 1, m, j)];
+          Pu = kupdate (P, R);
           if d.pd_booked
-            P = P - share_of (P, R, txy, uxy, d) * (P - kupdate (P, R, Hm));
+            P = P - share_of (P, R, PD(L + k + 1, m, j), d) * (P - Pu);
           else                          % a sensor that sees everything: the whole update
-            P = kupdate (P, R, Hm);
+            P = Pu;
           end
         end
       end
       sent = k - d.delay;               % the plan step whose message arrives now
       if sent >= 1
-        P = booked (P, sent, m, xi, traj, lengths, d, Hm);
+        P = booked (P, sent, m, lengths, d, R11, R12, R22, PD);
       end
       trace_terms(m, k) = trace (P);
     end
     if d.ectg_weight > 0
       for sent = max (H - d.delay, 0) + 1:H   % arriving after the horizon: in the ECTG's P
-        P = booked (P, sent, m, xi, traj, lengths, d, Hm);
+        P = booked (P, sent, m, lengths, d, R11, R12, R22, PD);
       end
-      ectg_terms(m) = d.ectg_weight * travel_ectg (P, xi(H + 1, 1:2), traj, H, T, Q, F, d);
+      ectg_terms(m) = d.ectg_weight * travel_ectg (P, [tx(end, m), ty(end, m)], ux(end, :), uy(end, :), T, Q, F, d);
     end
   end
   comm_terms = zeros (1, H);
@@ -113,38 +123,28 @@ function [J, trace_terms, comm_terms, ectg_terms] = nbo_cost (u, d)
   J = sum (trace_terms(:)) + sum (comm_terms) + sum (ectg_terms);
 end
 
-function P = booked (P, sent, m, xi, traj, lengths, d, Hm)
+function P = booked (P, sent, m, lengths, d, R11, R12, R22, PD)
   % d.keep = 1 - p of the update by the message of plan step sent (1-based), if it has one
   g = d.sequence(sent, 1);  lag = d.sequence(sent, 2);
   if g != 0 && ! isnan (lengths(sent))
-    n = sent - 1 - lag;                 % node of the booked observation
-    if n < 0
-      txy = reshape (d.track_history(d.L + n + 1, m, :), 1, 2);
-    else
-      txy = xi(n + 1, 1:2);
-    end
-    uxy = uav_xy (traj, d, g, n);  R = sensor_cov (txy, uxy, d);
-    Pu = kupdate (P, R, Hm);
+    r = d.L + sent - lag;               % row of the booked observation's node sent - 1 - lag
+    R = [R11(r, m, g), R12(r, m, g); R12(r, m, g), R22(r, m, g)];
+    Pu = kupdate (P, R);
     if d.pd_booked                      % expected: arrival, detection
-      P = P - d.keep * share_of (P, R, txy, uxy, d) * (P - Pu);
+      P = P - d.keep * share_of (P, R, PD(r, m, g), d) * (P - Pu);
     else                                % expected over arrival
       P = P - d.keep * (P - Pu);
     end
   end
 end
 
-function c = travel_ectg (P, txy, traj, H, T, Q, F, d)
+function c = travel_ectg (P, txy, ux, uy, T, Q, F, d)
   % sum over the travel of the predicted trace, G(j) = trace(F^j P F^j' + Q_j) a cubic in
-  % j: its coefficients from G(0..3), then S_p(n) = sum_{j=1}^n j^p for real n
-  N = size (traj, 2);
-  inv = 0;
-  for j = 1:N
-    if d.ectg_team || d.sense(j)
-      dist = sqrt (sum ((txy - reshape (traj(H + 1, j, 1:2), 1, 2)).^2) + 1);
-      inv = inv + (dist / (d.v_max * T))^(-8);
-    end
-  end
-  n = inv^(-1 / 8);
+  % j: its coefficients from G(0..3), then S_p(n) = sum_{j=1}^n j^p for real n; ux, uy the
+  % UAVs at node H
+  counted = logical (d.ectg_team) | logical (d.sense(:)');
+  dist = sqrt ((txy(1) - ux(counted)).^2 + (txy(2) - uy(counted)).^2 + 1);
+  n = sum ((dist / (d.v_max * T)).^(-8))^(-1 / 8);
   G = zeros (4, 1);  Pj = P;  Qj = zeros (4);
   for j = 0:3
     G(j + 1) = trace (Pj + Qj);
@@ -155,52 +155,47 @@ function c = travel_ectg (P, txy, traj, H, T, Q, F, d)
   c = coef' * S;
 end
 
-function xy = uav_xy (traj, d, j, n)
-  % UAV j at plan node n (0-based); n < 0: the known history (d.uav_history is L x N x 2)
-  if n < 0
-    xy = reshape (d.uav_history(d.L + n + 1, j, :), 1, 2);
+function [R11, R12, R22, PD] = sensor_geometry (tx, ty, ux, uy, d)
+  % R (the ground share of range and angle noise) and the booked Pd of every target m seen
+  % by every UAV j at every node: arrays (node, m, j); tx (node, m), ux (node, j)
+  nodes = rows (tx);  M = columns (tx);  N = columns (ux);
+  dx = repmat (tx, [1, 1, N]) - repmat (reshape (ux, nodes, 1, N), [1, M, 1]);
+  dy = repmat (ty, [1, 1, N]) - repmat (reshape (uy, nodes, 1, N), [1, M, 1]);
+  ground = dx.^2 + dy.^2;
+  var_g = d.range_std_frac^2 * ground + (d.bearing_std * d.altitude)^2;
+  var_b = d.bearing_std^2 * (ground + d.altitude^2);
+  b = atan2 (dy, dx);  cb = cos (b);  sb = sin (b);
+  % R = G diag (var_g, var_b) G', G the rotation by the bearing b
+  R11 = cb.^2 .* var_g + sb.^2 .* var_b;
+  R12 = cb .* sb .* (var_g - var_b);
+  R22 = sb.^2 .* var_g + cb.^2 .* var_b;
+  % the booked detection probability: 1 (d.pd_booked = 0), pd0 with no range limit, else
+  % pd0 (10 t^3 - 15 t^4 + 6 t^5), t = (R_max - rho) / w clipped to [0, 1], rho the ground
+  % range regularised by 1 mm
+  if ! d.pd_booked
+    PD = ones (size (dx));
+  elseif d.max_range == 0
+    PD = d.pd0 * ones (size (dx));
   else
-    xy = reshape (traj(n + 1, j, 1:2), 1, 2);
+    t = min (max ((d.max_range - sqrt (ground + 1e-6)) / d.range_falloff, 0), 1);
+    PD = d.pd0 * (10 * t.^3 - 15 * t.^4 + 6 * t.^5);
   end
 end
 
-function R = sensor_cov (txy, uxy, d)
-  dx = txy(1) - uxy(1);  dy = txy(2) - uxy(2);
-  r = sqrt (dx^2 + dy^2 + d.altitude^2);
-  b = atan2 (dy, dx);
-  G = [cos(b), -sin(b); sin(b), cos(b)];
-  var_g = (d.range_std_frac * sqrt (dx^2 + dy^2))^2 + (d.bearing_std * d.altitude)^2;
-  R = G * diag ([var_g, (d.bearing_std * r)^2]) * G';   % ground share of range and angle
-end
-
-function q = share_of (P, R, txy, uxy, d)
+function q = share_of (P, R, pd, d)
   % the booked share of an update: Pd, or with clutter (d.clutter_rate > 0) the PDA
   % information reduction q2 = Pd P_G / (1 + a n max(Pd, 1e-3)^-b), n = lambda gamma
   % sqrt(det S) / R_max^2, S = P(1:2, 1:2) + R, gamma = -2 log(1 - P_G)
-  q = pd_of (txy, uxy, d);
-  if d.pd_booked && d.clutter_rate > 0
+  q = pd;
+  if d.clutter_rate > 0
     gamma = -2 * log (1 - d.gate_probability);
     n = d.clutter_rate * gamma * sqrt (det (P(1:2, 1:2) + R)) / d.max_range^2;
     q = q * d.gate_probability / (1 + d.q2_a * n * max (q, 1e-3)^(-d.q2_b));
   end
 end
 
-function p = pd_of (txy, uxy, d)
-  % the booked detection probability: 1 (d.pd_booked = 0), pd0 with no range limit, else
-  % pd0 (10 t^3 - 15 t^4 + 6 t^5), t = (R_max - rho) / w clipped to [0, 1], rho the ground
-  % range regularised by 1 mm
-  if ! d.pd_booked
-    p = 1;
-  elseif d.max_range == 0
-    p = d.pd0;
-  else
-    rho = sqrt ((txy(1) - uxy(1))^2 + (txy(2) - uxy(2))^2 + 1e-6);
-    t = min (max ((d.max_range - rho) / d.range_falloff, 0), 1);
-    p = d.pd0 * (10 * t^3 - 15 * t^4 + 6 * t^5);
-  end
-end
-
-function P = kupdate (P, R, Hm)
-  K = P * Hm' / (Hm * P * Hm' + R);
-  P = (eye (4) - K * Hm) * P;
+function P = kupdate (P, R)
+  % P+ = (I - K H) P, K = P H' (H P H' + R)^-1, H = [I 0]
+  K = P(:, 1:2) / (P(1:2, 1:2) + R);
+  P = P - K * P(1:2, :);
 end

@@ -1,7 +1,8 @@
 function nbo_fmincon (in_file, out_file)
   % Solve one NBO problem with fmincon as the paper did: single shooting over the controls,
   % the speed clip inside the simulation (nbo_cost.m), finite-difference gradients (no
-  % gradient supplied), simple bounds |f| <= f_max, |phi| <= phi_max, no other constraint.
+  % gradient supplied; forward differences, MATLAB's default, where optim's own default is
+  % central), simple bounds |f| <= f_max, |phi| <= phi_max, no other constraint.
   % Input: the JSON tools/fmincon_compare.py writes; output: JSON with objective (at the
   % solution), start_objective (at the bound-clipped start, so the caller can check that this
   % is the same objective as its own), exitflag, iterations, seconds and the solved controls
@@ -9,7 +10,8 @@ function nbo_fmincon (in_file, out_file)
   % The algorithm is d.algorithm (default "sqp", the paper's). Octave's optim package maps
   % the names MATLAB users write onto its own backends: "sqp" and "interior-point" run
   % lm_feasible (a feasible-iterate Levenberg-Marquardt method), "active-set" runs Octave's
-  % core sqp. Gradients are optim's default finite differences.
+  % core sqp. Gradients are forward finite differences ("FinDiffType", as MATLAB's fmincon
+  % takes them by default).
   % Needs Octave >= 7 (jsondecode) and the optim package (pkg load optim) for fmincon.
   d = jsondecode (fileread (in_file));
   u0 = d.controls0;
@@ -30,7 +32,8 @@ function nbo_fmincon (in_file, out_file)
   lb(:, :, 1) = -d.f_max;  ub(:, :, 1) = d.f_max;
   lb(:, :, 2) = -d.phi_max;  ub(:, :, 2) = d.phi_max;
   x0 = min (max (u0(:), lb(:)), ub(:));
-  opts = optimset ("Algorithm", algorithm, "MaxIter", 400, "TolFun", 1e-10, "Display", "off");
+  opts = optimset ("Algorithm", algorithm, "MaxIter", 400, "TolFun", 1e-10, "Display", "off", ...
+                  "FinDiffType", "forward");
   obj = @(z) nbo_cost (reshape (z, sz), d);
   start_objective = obj (x0);
   t0 = tic ();
