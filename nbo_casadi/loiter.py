@@ -53,10 +53,18 @@ def turn_error(V: float, T: float, radius: float, delta: float) -> float:
     """The bound on |epsilon| of the module docstring at speed V for a circle of ``radius``
     and a per-step displacement ``delta``; inf when a chord from the band cannot reach the
     circle."""
-    R, chord = radius, V * T
-    if delta >= chord or chord >= 2.0 * R - delta or delta >= R:
-        return math.inf
-    r = np.linspace(R - delta, R + delta, RADIUS_SAMPLES)
+    return float(_turn_errors(np.array([V]), T, np.array([radius]), delta)[0])
+
+
+def _turn_errors(V: np.ndarray, T: float, radius: np.ndarray, delta: float) -> np.ndarray:
+    """:func:`turn_error` at each (V, radius) pair, one row of sampled radii a pair."""
+    chord = V * T
+    out = np.full(V.shape, math.inf)
+    ok = ~((delta >= chord) | (chord >= 2.0 * radius - delta) | (delta >= radius))
+    if not ok.any():
+        return out
+    R, chord = radius[ok][:, None], chord[ok][:, None]
+    r = np.linspace(R - delta, R + delta, RADIUS_SAMPLES, axis=1)[:, :, 0]
 
     def beta(x):
         return np.arccos(np.clip((x * x + R * R - chord * chord) / (2.0 * x * R), -1.0, 1.0))
@@ -66,19 +74,20 @@ def turn_error(V: float, T: float, radius: float, delta: float) -> float:
 
     first = beta(r) - gamma(r) - (beta(R) - gamma(R))  # depends on r
     second = gamma(r) - gamma(R)  # depends on r'
-    spread = max(first.max() + second.max(), -(first.min() + second.min()))
-    return float(spread + math.asin(delta / R))
+    spread = np.maximum(
+        first.max(axis=1) + second.max(axis=1), -(first.min(axis=1) + second.min(axis=1))
+    )
+    out[ok] = spread + np.array([math.asin(delta / x) for x in radius[ok]])
+    return out
 
 
 def _room(phi_b, T, g, phi_max, v_min, v_max, b) -> float:
     """min over speeds of Delta_max - Delta_b - epsilon [rad]: >= 0 when phi_b loiters."""
-    least = math.inf
-    for V in np.linspace(v_min, v_max, SPEED_SAMPLES):
-        turn_max = g * T * math.tan(phi_max) / V
-        turn = g * T * math.tan(phi_b) / V
-        R = polygon_radius(V, T, turn)
-        least = min(least, turn_max - turn - turn_error(V, T, R, b * T))
-    return least
+    speeds = np.linspace(v_min, v_max, SPEED_SAMPLES)
+    turn_max = np.array([g * T * math.tan(phi_max) / V for V in speeds])
+    turn = np.array([g * T * math.tan(phi_b) / V for V in speeds])
+    R = np.array([polygon_radius(V, T, t) for V, t in zip(speeds, turn, strict=True)])
+    return float(np.min(turn_max - turn - _turn_errors(speeds, T, R, b * T)))
 
 
 @functools.lru_cache(maxsize=64)
