@@ -13,7 +13,9 @@
   mean over agents, then the mean over the run's steps (:func:`gospa`, :func:`ospa`);
 - mean position-covariance trace: per step, the mean over agents and targets of
   Tr P[0:2, 0:2] of the agent's track [m^2], then the mean over the run's steps;
-- time per decision: wall time of one agent's plan (all comm candidates included);
+- time per decision: wall time of one agent's plan (all comm candidates included), its
+  median and p95 over the run, and over the steps after the first (``_warm``: the first
+  step's decisions build or load the NLPs);
 - minimum UAV distance: min over the run's steps and UAV pairs of the simulated distance
   |p_a - p_b| (``min_uav_distance``), and the same along the straight flight between steps
   (``min_uav_distance_between_steps``, <= the former); with a minimum separation, the steps
@@ -160,6 +162,7 @@ def summarize(step_log: Sequence[dict]) -> dict:
     costs = [s["comm_cost"] for s in step_log]
     coverage = [s["target_uav_distance"] for s in step_log]
     times = [d["seconds"] for s in step_log for d in s["decisions"]]
+    warm = [d["seconds"] for s in step_log[1:] for d in s["decisions"]]
     failures = sum(d["n_failed"] for s in step_log for d in s["decisions"])
     fallbacks = sum(d["fallback"] is not None for s in step_log for d in s["decisions"])
     solves = sum(d["n_candidates"] for s in step_log for d in s["decisions"])
@@ -190,6 +193,8 @@ def summarize(step_log: Sequence[dict]) -> dict:
         "fallbacks": int(fallbacks),
         "decision_time_median": float(np.median(times)) if times else float("nan"),
         "decision_time_p95": float(np.percentile(times, 95)) if times else float("nan"),
+        "decision_time_median_warm": float(np.median(warm)) if warm else float("nan"),
+        "decision_time_p95_warm": float(np.percentile(warm, 95)) if warm else float("nan"),
         "min_uav_distance": float(min(distances)) if distances else float("nan"),
         "min_uav_distance_between_steps": float(min(along)) if along else float("nan"),
         "separation_violations": sum(bool(s.get("separation_violated")) for s in step_log),
@@ -238,4 +243,11 @@ def _network_faults(step_log: Sequence[dict]) -> dict:
     return out
 
 
-TIMING_KEYS = ("seconds", "decision_time_median", "decision_time_p95", "wall_time")
+TIMING_KEYS = (
+    "seconds",
+    "decision_time_median",
+    "decision_time_p95",
+    "decision_time_median_warm",
+    "decision_time_p95_warm",
+    "wall_time",
+)

@@ -3,7 +3,8 @@
 Layout of ``results.json``, in this order: ``scenario`` (resolved), ``seed``, ``policy``,
 ``metrics``, ``error``, ``steps`` (the per-step log, one step per line) and last
 ``timing``, the only wall-clock fields: ``wall_time`` (the run), ``decision_time_median``
-and ``decision_time_p95`` (of the metrics) and ``decision_seconds`` (per step, per agent:
+and ``decision_time_p95`` and their ``_warm`` forms after the first step (of the metrics)
+and ``decision_seconds`` (per step, per agent:
 the ``seconds`` each decision took). Everything before ``timing`` depends only on the
 scenario and the seed: two runs give byte-identical text up to the ``"timing"`` line.
 

@@ -196,6 +196,8 @@ def test_same_scenario_and_seed_give_byte_identical_results(tmp_path, policy):
         "wall_time",
         "decision_time_median",
         "decision_time_p95",
+        "decision_time_median_warm",
+        "decision_time_p95_warm",
         "decision_seconds",
     }
     assert not {"decision_time_median", "decision_time_p95", "wall_time"} & set(data["metrics"])

@@ -64,8 +64,9 @@ from nbo_casadi import nbo  # noqa: E402
 from nbo_casadi import simulation as sim  # noqa: E402
 from nbo_casadi.nbo import ProblemStructure, build_problem  # noqa: E402
 from nbo_casadi.policies import view_inputs  # noqa: E402
-from nbo_casadi.scenario import load_scenario, parse_scenario, replace  # noqa: E402
+from nbo_casadi.scenario import load_scenario, replace  # noqa: E402
 from nbo_casadi.search import exhaustive_search, fast_search  # noqa: E402
+from nbo_casadi.teams import team_scenario  # noqa: E402
 
 SCENARIOS = ROOT / "scenarios"
 ACTION_TOL = 0.01  # own control within 1 % of its bound counts as the same kinematics
@@ -286,26 +287,8 @@ def _quality_summary(items, results) -> dict:
 
 
 def generated(n_uavs: int, n_targets: int, **overrides):
-    base = load_scenario(SCENARIOS / "two_uav.yaml").to_dict()
-    base["uavs"] = [
-        {"x": 150.0 * (j - (n_uavs - 1) / 2), "y": -300.0, "speed": 20.0, "heading_deg": 90.0}
-        for j in range(n_uavs)
-    ]
-    base["targets"] = [
-        {
-            "x": 120.0 * (m - (n_targets - 1) / 2),
-            "y": 0.0,
-            "vx": 3.0 if m % 2 else -3.0,
-            "vy": 3.0,
-        }
-        for m in range(n_targets)
-    ]
-    base["n_uavs"], base["n_targets"] = n_uavs, n_targets
-    return parse_scenario(
-        base,
-        f"gen_{n_uavs}x{n_targets}",
-        {"planner.history": 1, "planner.search": "fast", "steps": 3, **overrides},
-    )
+    """The team scene (nbo_casadi/teams.py) of 3 steps, with ``overrides``."""
+    return team_scenario(n_uavs, n_targets, {"steps": 3, **overrides})
 
 
 def fast_decisions(sc, steps: int) -> list:

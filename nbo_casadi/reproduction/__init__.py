@@ -17,6 +17,8 @@ The parts, one concept each:
   figures and summary section;
 - :mod:`.sensing_study` -- the limited range, missed detections and clutter study: its
   cells, statistics, figures and summary section;
+- :mod:`.scaling_study` -- the team sizes 2 to 32 in each coordination mode: its cells,
+  statistics, figure and summary section;
 - :mod:`.cost` -- what a pass costs: its results' run time over every invocation, and the
   estimate of a full-size pass from the measured run times;
 - :mod:`.summary` -- ``summary.json`` and ``summary.md``;
@@ -77,6 +79,14 @@ from .plan import (
     scaled,
     sensitivity_variants,
 )
+from .scaling_study import (
+    SCALING_MODES,
+    SCALING_SIZES,
+    scaling_cells,
+    scaling_figures,
+    scaling_markdown,
+    scaling_results,
+)
 from .sensing_study import (
     SENSING_AXES,
     SENSING_BASE,
@@ -125,6 +135,12 @@ __all__ = [
     "network_markdown",
     "network_results",
     "policy_cell",
+    "SCALING_MODES",
+    "SCALING_SIZES",
+    "scaling_cells",
+    "scaling_figures",
+    "scaling_markdown",
+    "scaling_results",
     "SENSING_AXES",
     "SENSING_BASE",
     "SENSING_SCENES",

@@ -42,7 +42,10 @@ comma list of their names; default: all of them):
   in {250, 350, 500} m, detection probability in {0.5, 0.7, 0.9} and clutter in {0, 1, 4}
   false alarms per scan, one at a time about 350 m, 0.9, 0, beside the ideal sensor, for nbo
   at beta 1 that books Pd and q2 and nbo that does not, greedy and fixed, on two_uav and
-  three_uav (20 paired runs per cell): error, GOSPA, comm, what awareness pays.
+  three_uav (20 paired runs per cell): error, GOSPA, comm, what awareness pays;
+- ``scaling``: the team scenes of 2 to 32 UAVs (``scenarios/team_<N>.yaml``), nbo at beta 1
+  with joint, neighbours-2 and shared plans, greedy, and fixed and centralized up to 8 UAVs
+  (20 paired runs per cell): error, comm, separation and time per decision against N.
 
 Monte Carlo runs go through ``nbo_casadi.montecarlo`` (the engine of ``nbo-mc``): resumable
 results files under ``OUT/<scene>``, one per scenario file, holding the cells of every study
@@ -93,6 +96,7 @@ from .network_study import network_figures, network_results
 from .objective_study import objective_figures, objective_results, objective_target
 from .paper import PAPER, SCENARIOS, STUDIES
 from .plan import cell_records, make_studies, plan_cells, run_counts
+from .scaling_study import scaling_figures, scaling_results
 from .sensing_study import sensing_figures, sensing_results
 from .stats import CellRecords, objective_rows, tradeoff_curve
 from .summary import record_wall_time, write_summary_files
@@ -201,6 +205,10 @@ def _results(
     if "sensing" in selected:
         sensing = sensing_results(cell, n["runs_sensing"])
         figs.update(sensing_figures(sensing, out, small))
+    scaling = None
+    if "scaling" in selected:
+        scaling = scaling_results(cell, n["runs_scaling"])
+        figs.update(scaling_figures(scaling, out, small))
     results = {
         "claims": claims,
         "targets": targets,
@@ -212,6 +220,7 @@ def _results(
         "comm_budget": budget,
         "fig9_window": fig9,
         "sensing": sensing,
+        "scaling": scaling,
     }
     return results, figs
 

@@ -5,7 +5,7 @@ overrides of each kind of cell (nbo at a beta, greedy, fixed, centralized).
 Choices the paper does not state: beta = 1 for Figs 6-9 (the scene of Fig 1); 50 runs for
 Fig 9; 20 runs per trade-off and sensitivity point, per cell of the network study (the
 question the paper leaves open), per point of the objective study's fronts and per cell
-of the sensing study.
+of the sensing and scaling studies.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ PAPER = {
     "runs_budget": 20,  # not the paper's: per budget of the comm-budget study
     "runs_fig9": 50,  # per cell of the Fig 9 window study (as the paper's Fig 9)
     "runs_sensing": 20,  # not the paper's: per cell of the sensing study
+    "runs_scaling": 20,  # not the paper's: per cell of the scaling study
     "H": 6,
 }
 STUDIES = (
@@ -40,6 +41,7 @@ STUDIES = (
     "budget",
     "fig9",
     "sensing",
+    "scaling",
 )
 STUDY_NAMES = {  # scene -> the name of its Monte Carlo study (results in OUT/<scene>)
     "two_uav": "paper_two_uav",

@@ -27,6 +27,7 @@ from .paper import (
     TRADEOFF_BETAS,
     nbo,
 )
+from .scaling_study import SCALING_SIZES, scaling_cells, team_scene
 from .sensing_study import SENSING_SCENES, sensing_cells
 from .stats import CellRecords, first
 
@@ -159,6 +160,10 @@ def plan_cells(
         for scene in SENSING_SCENES:
             for over in sensing_cells():
                 add(scene, over, "runs_sensing")
+    if "scaling" in selected:
+        for size in SCALING_SIZES:
+            for over in scaling_cells(size):
+                add(team_scene(size), over, "runs_scaling")
     if "fig9" in selected:
         for over in fig9_cells():
             add("three_uav", over, "runs_fig9")
@@ -185,7 +190,7 @@ def make_studies(
             [{**p.over, "runs": p.runs} for p in planned],
             max(p.runs for p in planned),
             seed,
-            STUDY_NAMES[scene],
+            STUDY_NAMES.get(scene, f"scaling_{scene}"),  # the team scenes: the scaling study
             out / scene,
             common,
         )

@@ -17,6 +17,7 @@ from .figures import SMALL_DPI
 from .network_study import network_markdown
 from .objective_study import objective_markdown
 from .paper import OBJECTIVES, PAPER
+from .scaling_study import scaling_markdown
 from .sensing_study import sensing_markdown
 
 
@@ -63,6 +64,7 @@ def summary_markdown(summary: dict) -> str:
             ("budget", "budget", "comm budget"),
             ("fig9", "fig9", "Fig 9 window cell"),
             ("sensing", "sensing", "sensing-study cell"),
+            ("scaling", "scaling", "scaling-study cell"),
         )
         if study in cfg["studies"] and cfg["runs"][kind] < PAPER["runs_" + kind]
     ]
@@ -209,6 +211,8 @@ def summary_markdown(summary: dict) -> str:
         lines += fig9_markdown(summary["fig9_window"], _fmt)
     if summary.get("sensing"):
         lines += sensing_markdown(summary["sensing"], _fmt)
+    if summary.get("scaling"):
+        lines += scaling_markdown(summary["scaling"], _fmt)
     lines += ["## Per cell", ""]
     for name, rows in summary["cells"].items():
         lines += [f"{name}:", "", "```", format_table(rows), "```", ""]

@@ -1,0 +1,217 @@
+"""The scaling study: the coordination modes of docs/model.md 9b as the team grows.
+
+Cells, on the team scenes ``scenarios/team_<N>.yaml`` (N UAVs abreast, N targets ahead of
+them: :mod:`nbo_casadi.teams`) for N in SCALING_SIZES, nbo at beta = 1 in each mode of
+SCALING_MODES where it builds: planning every UAV jointly (``joint``, the paper's method),
+jointly with the 2 nearest and the rest from their broadcast plans (``neighbours 2``, from
+N = 4, where it differs from joint), its own controls against the others' plans
+(``shared``); and the references: greedy everywhere, fixed and centralized, which optimise
+the joint kinematics, up to JOINT_MAX UAVs as joint does (a joint 16 x 16 NLP takes an
+11-minute first compile). All on paired seeds (run i of every cell of a scene has the same
+seed). The statistics read from them: per N and mode the mean error and comm with their
+SEM, the least UAV distance and the steps closer than the separation over all runs, the
+decision time (the median of the runs' median wall times per decision, and the largest of
+their p95s, after the first step, whose decisions build or load the NLPs), the error relative to centralized where it runs, and the paired differences
+of each mode against joint and against greedy.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .network_study import _paired, _paired_table
+from .paper import CENTRAL, ERR, FIXED, GREEDY, nbo
+from .stats import CellRecords, mean, ok, ratio, tradeoff_point
+
+SCALING_SIZES = (2, 4, 8, 16, 32)
+JOINT_MAX = 8  # joint, fixed and centralized run up to this team size
+SCALING_BETA = 1.0
+SCALING_MODES = ("joint", "neighbours 2", "shared", "greedy", "fixed", "centralized")
+NEIGHBOURS = 2  # K of the ``neighbours 2`` mode
+
+
+def team_scene(n: int) -> str:
+    """The scene name of the N-UAV team (``scenarios/<name>.yaml``)."""
+    return f"team_{n}"
+
+
+def mode_cell(mode: str, n: int) -> dict | None:
+    """A cell's overrides: ``mode`` on the N-UAV team; None where it does not run (joint,
+    fixed and centralized above JOINT_MAX; neighbours where K >= N - 1, which is joint)."""
+    joint_only = mode in ("joint", "fixed", "centralized")
+    if (joint_only and n > JOINT_MAX) or (mode == "neighbours 2" and NEIGHBOURS >= n - 1):
+        return None
+    if mode == "greedy":
+        return dict(GREEDY)
+    if mode == "fixed":
+        return dict(FIXED)
+    if mode == "centralized":
+        return dict(CENTRAL)
+    over = {**nbo(SCALING_BETA), "planner.coordination": "joint"}
+    if mode == "shared":
+        over["planner.coordination"] = "shared"
+    elif mode == "neighbours 2":
+        over["planner.neighbours"] = NEIGHBOURS
+    return over
+
+
+def scaling_cells(n: int) -> list[dict]:
+    """Every cell's overrides on the N-UAV team."""
+    return [c for mode in SCALING_MODES if (c := mode_cell(mode, n)) is not None]
+
+
+def _times(recs: list[dict]) -> dict:
+    """The median of the runs' median decision times and the largest of their p95s [s],
+    over the steps after the first (whose decisions build or load the NLPs)."""
+    runs = ok(recs)
+    med = [r["timing"]["decision_time_median_warm"] for r in runs]
+    p95 = [r["timing"]["decision_time_p95_warm"] for r in runs]
+    return {
+        "time_median": float(np.median(med)) if med else math.nan,
+        "time_p95": float(np.max(p95)) if p95 else math.nan,
+    }
+
+
+def _separation(recs: list[dict]) -> dict:
+    """The least UAV distance over the runs, and their steps closer than the separation."""
+    runs = ok(recs)
+    least = [r["metrics"]["min_uav_distance"] for r in runs]
+    least = [d for d in least if math.isfinite(d)]
+    return {
+        "least_distance": min(least) if least else math.nan,
+        "violations": int(sum(r["metrics"]["separation_violations"] for r in runs)),
+    }
+
+
+def scaling_results(cell: CellRecords, runs: int) -> dict:
+    """The study's numbers per team size over the first ``runs`` runs of each cell: a row per
+    mode (means with SEM, separation, decision times, error over centralized's), and each
+    mode against joint and against greedy (paired)."""
+    out = {"runs": runs, "beta": SCALING_BETA, "neighbours": NEIGHBOURS, "sizes": {}}
+    for n in SCALING_SIZES:
+        scene = team_scene(n)
+        recs = {
+            m: cell(scene, over, runs)
+            for m in SCALING_MODES
+            if (over := mode_cell(m, n)) is not None
+        }
+        recs = {m: r for m, r in recs.items() if r is not None}
+        if not recs:
+            continue
+        central = mean(recs["centralized"], ERR) if "centralized" in recs else None
+        rows = []
+        for m, r in recs.items():
+            point = {"mode": m, **tradeoff_point(r), **_separation(r), **_times(r)}
+            point["error_vs_centralized"] = (
+                ratio(point["error"], central) if central is not None else math.nan
+            )
+            rows.append(point)
+        versus = [
+            {"mode": m, "against": ref, **_paired(recs[m], recs[ref])}
+            for ref in ("joint", "greedy")
+            if ref in recs
+            for m in recs
+            if m not in (ref, "centralized") and not (ref == "joint" and m == "greedy")
+        ]
+        out["sizes"][str(n)] = {"scene": scene, "rows": rows, "versus": versus}
+    return out
+
+
+# ----- figures ---------------------------------------------------------------------------------
+_COLORS = {
+    "joint": "C0",
+    "neighbours 2": "C4",
+    "shared": "C1",
+    "greedy": "C3",
+    "fixed": "C2",
+    "centralized": "k",
+}
+_PANELS = (
+    ("time_median", "time per decision, median [s]", True),
+    ("error", "mean location error [m^2]", True),
+    ("comm", "mean communication cost", False),
+)
+
+
+def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, Path]:
+    """Time per decision (log), error (log) and comm against the team size (log 2), a line
+    per mode, SEM bars on the error and comm."""
+    from .figures import _nan0, _plt, save
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(14.0, 4.6))
+    sizes = [int(n) for n in results["sizes"]]
+    for mode in SCALING_MODES:
+        pts = [
+            (int(n), r)
+            for n, res in results["sizes"].items()
+            for r in res["rows"]
+            if r["mode"] == mode
+        ]
+        if not pts:
+            continue
+        x = [n for n, _ in pts]
+        for ax, (metric, label, log) in zip(axes, _PANELS, strict=True):
+            y = [r[metric] for _, r in pts]
+            err = [_nan0(r.get(f"{metric}_sem")) for _, r in pts]
+            ax.errorbar(
+                x, y, yerr=err, fmt="o-", color=_COLORS[mode], ms=4, lw=1.2, capsize=2, label=mode
+            )
+            ax.set_ylabel(label)
+            if log:
+                ax.set_yscale("log")
+    for ax in axes:
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.set_xlabel("team size N (N UAVs, N targets)")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    fig.suptitle(
+        f"Scaling the team: nbo at beta = {results['beta']:g} in each coordination mode and "
+        f"the references; {results['runs']} paired runs per point (decision times: wall, "
+        "the median of the runs' medians)"
+    )
+    fig.tight_layout()
+    return {"scaling": save(fig, out / "scaling.png", small)}
+
+
+# ----- summary ---------------------------------------------------------------------------------
+def scaling_markdown(results: dict, fmt) -> list[str]:
+    """The study's section of ``summary.md`` (``fmt``: the summary's number format)."""
+    lines = [
+        "## Scaling the team",
+        "",
+        f"The team scenes (N UAVs, N targets), nbo at beta = {results['beta']:g}: joint, "
+        f"neighbours {results['neighbours']} and shared plans; greedy, and fixed and "
+        f"centralized where the joint NLP builds; {results['runs']} paired runs per cell. "
+        "Time: the wall time of one agent's decision, the median of the runs' medians and the "
+        "largest of their p95s. 'vs centralized': the error over centralized's at the same N.",
+        "",
+        "| N | mode | runs | error (SEM) | vs centralized | comm (SEM) | least distance [m] | "
+        "steps < s | time median [ms] | time p95 [ms] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for n, res in results["sizes"].items():
+        for r in res["rows"]:
+            lines.append(
+                f"| {n} | {r['mode']} | {r['runs']} | {fmt(r['error'])} ({fmt(r['error_sem'])}) "
+                f"| {fmt(r['error_vs_centralized'])} | {fmt(r['comm'], 3)} "
+                f"({fmt(r['comm_sem'], 3)}) | {fmt(r['least_distance'], 1)} | "
+                f"{r['violations']} | {fmt(1e3 * r['time_median'], 0)} | "
+                f"{fmt(1e3 * r['time_p95'], 0)} |"
+            )
+    lines += _paired_table(
+        "Each mode against joint and against greedy (paired):",
+        ["N", "mode", "against"],
+        [
+            ([n, v["mode"], v["against"]], v)
+            for n, res in results["sizes"].items()
+            for v in res["versus"]
+        ],
+        fmt,
+    )
+    lines.append("")
+    return lines
