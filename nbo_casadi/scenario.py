@@ -125,6 +125,7 @@ SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
 ASSOCIATIONS = ("gnn", "jpda")  # nbo_casadi.tracker: gnn_associate | jpda_fuse
 COORDINATIONS = ("joint", "shared")  # nbo_casadi.policies: what an nbo agent plans
+PLAN_ROUNDS = ("one", "two", "sequential")  # nbo_casadi.simulation: how broadcast plans meet
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
 DYNAMICS = ("kinematic", "jsbsim")  # nbo_casadi.simulation.fly
 AIRCRAFT = ("aerosonde",)  # nbo_casadi.flight.fdm.AIRCRAFT
@@ -184,6 +185,13 @@ class Scenario:
         "(current distance, ties to the lower index) and the others from their broadcast plans; "
         "0 every UAV jointly; K < N (docs/model.md, 9b)",
         bounds=(0, math.inf), model=True,
+    )  # fmt: skip
+    plan_rounds: str = key(
+        "planner.plan_rounds", str, "one",
+        "with broadcast plans: one (every agent plans against the plans of the step before), "
+        "two (then each plans again against the first round's), sequential (in the priority "
+        "order, each against the plans made before it this step) (docs/model.md, 9b)",
+        choices=PLAN_ROUNDS,
     )  # fmt: skip
     ectg: str = key(
         "planner.ectg", str, "team",
@@ -818,6 +826,16 @@ def parse_scenario(
             "planner.neighbours",
             "plans K UAVs jointly: it needs planner.coordination joint, got "
             f"{resolved['planner.coordination']}",
+        )
+    broadcasts = resolved["planner.coordination"] == "shared" or resolved["planner.neighbours"]
+    if resolved["planner.plan_rounds"] != "one" and not (
+        broadcasts and resolved["policy"] == "nbo"
+    ):
+        _fail(
+            source,
+            "planner.plan_rounds",
+            f"{resolved['planner.plan_rounds']} plans against broadcast plans: it needs the nbo "
+            "policy with planner.coordination shared or planner.neighbours K > 0",
         )
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")

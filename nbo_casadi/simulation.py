@@ -757,15 +757,47 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
 
 
 def plan_all(state: RunState) -> list[Decision]:
-    """Step 3: every agent plans from its own view (in processes with NBO_WORKERS > 1). A
-    plan made in the air mass is logged in ground axes (its node j at step k + 1 + j)."""
+    """Step 3: every agent plans from its own view (in processes with NBO_WORKERS > 1), in
+    the rounds of ``planner.plan_rounds`` (:func:`plan_in_rounds`). A plan made in the air
+    mass is logged in ground axes (its node j at step k + 1 + j)."""
     s = state.scenario
-    decisions = plan_views(state.planner, views(state), s)
+    decisions = plan_in_rounds(state, views(state))
     if in_air_mass(s):
         for d in decisions:
             if d.planned_path is not None:
                 nodes = np.arange(1, len(d.planned_path) + 1)[:, None]
                 d.planned_path = d.planned_path + np.asarray(s.wind) * (state.step + nodes) * s.T
+    return decisions
+
+
+def plan_in_rounds(state: RunState, first: list[AgentView]) -> list[Decision]:
+    """Every agent's decision from its view ``first`` (docs/model.md, 9b, "Rounds"):
+
+    - ``one``: each plans against the plans broadcast at the step before;
+    - ``two``: then each plans again against the plans of that first round (a UAV whose
+      first solve failed keeps its plan of the step before); the second round's decision
+      is flown and its time is both rounds';
+    - ``sequential``: in the step's priority order (agent k mod N first), each plans against
+      the plans made before it in this step and the older plans of the rest.
+
+    A plan broadcast in this step is read unshifted (its step is this one)."""
+    s = state.scenario
+    if s.plan_rounds == "one" or state.planner.name != "nbo" or not s.broadcasts_plans:
+        return plan_views(state.planner, first, s)
+    plans = list(first[0].plans)
+    if s.plan_rounds == "two":
+        earlier = plan_views(state.planner, first, s)
+        plans = [d.broadcast or p for d, p in zip(earlier, plans, strict=True)]
+        again = [dataclasses.replace(v, plans=tuple(plans)) for v in first]
+        decisions = plan_views(state.planner, again, s)
+        for d, e in zip(decisions, earlier, strict=True):
+            d.plan.seconds += e.plan.seconds
+        return decisions
+    decisions: list[Decision | None] = [None] * len(first)
+    for i in backup.priority(len(first), state.step):
+        d = state.planner.plan(dataclasses.replace(first[i], plans=tuple(plans)))
+        plans[i] = d.broadcast or plans[i]
+        decisions[i] = d
     return decisions
 
 

@@ -15,8 +15,9 @@ from nbo_casadi.nbo import (
     build_problem,
     encode_comm,
 )
-from nbo_casadi.policies import AgentView, BroadcastPlan, shifted_plans
-from nbo_casadi.scenario import load_scenario, replace
+from nbo_casadi.policies import AgentView, BroadcastPlan, Planner, shifted_plans
+from nbo_casadi.results import without_timings
+from nbo_casadi.scenario import ScenarioError, load_scenario, replace
 from nbo_casadi.simulation import act, advance, plan_all, run, sense_and_track, start, views
 
 from .conftest import SCENARIOS
@@ -345,3 +346,98 @@ def test_the_size_cap_counts_one_planned_uav_for_shared_plans(two_uav):
         replace(two_uav, **big)
     sc = replace(two_uav, **big, **{"planner.coordination": "shared"})
     assert sc.n_uavs == 32 and data["planner"]["horizon"] == sc.horizon
+
+
+# ----- rounds (planner.plan_rounds) ----------------------------------------------------------
+def test_rounds_need_broadcast_plans_and_say_so(three_uav):
+    assert three_uav.plan_rounds == "one"
+    for over in (
+        {"planner.plan_rounds": "two"},  # joint: no plans broadcast
+        {"planner.plan_rounds": "sequential", "planner.coordination": "shared", "policy": "greedy"},
+    ):
+        with pytest.raises(ScenarioError, match="'planner.plan_rounds'.*broadcast plans"):
+            replace(three_uav, **over)
+    with pytest.raises(ScenarioError, match="'planner.plan_rounds'"):
+        replace(three_uav, **{"planner.plan_rounds": "three", "planner.coordination": "shared"})
+    ok = {"planner.plan_rounds": "two", "planner.neighbours": 1}
+    assert replace(three_uav, **ok).plan_rounds == "two"
+
+
+def _recording(planner, seen):
+    """The planner, recording each view it is asked to plan from."""
+
+    def plan(view):
+        seen.append(view)
+        return planner.plan(view)
+
+    return Planner(planner.name, plan)
+
+
+def _two_steps(sc):
+    """A run of ``sc`` at step 1 (the first plans broadcast), its planner recording views."""
+    state = start(sc)
+    advance(state)
+    seen = []
+    state.planner = _recording(state.planner, seen)
+    before = list(state.world.plans)
+    sense_and_track(state)
+    return state, seen, before
+
+
+def test_sequential_rounds_read_the_plans_made_before_them_this_step(three_uav):
+    sc = replace(
+        three_uav, **{"planner.coordination": "shared", "planner.plan_rounds": "sequential"}
+    )
+    state, seen, before = _two_steps(sc)
+    decisions = plan_all(state)
+    order = [v.agent for v in seen]
+    assert order == [1, 2, 0]  # the priority order of step 1: agent 1 mod 3 first
+    for turn, view in enumerate(seen):
+        for j, plan in enumerate(view.plans):
+            if j in order[:turn]:  # planned before it: this step's broadcast, unshifted
+                assert plan is decisions[j].broadcast and plan.step == 1
+            else:  # itself and those after it: the step before's
+                assert plan is before[j] and plan.step == 0
+    # the first to plan saw what a one-round agent sees: the same decision
+    first = state.planner.plan(views(state)[1])
+    assert first.plan.cost == decisions[1].plan.cost
+    np.testing.assert_array_equal(first.control, decisions[1].control)
+
+
+def test_two_rounds_replan_against_the_first_rounds_plans(three_uav, monkeypatch):
+    sc = replace(three_uav, **{"planner.coordination": "shared", "planner.plan_rounds": "two"})
+    state, seen, before = _two_steps(sc)
+    inner = state.planner.plan
+    failed = []
+
+    def plan(view):  # agent 2's first-round solve "fails": it broadcasts nothing new
+        d = inner(view)
+        if view.agent == 2 and not failed:
+            failed.append(d)
+            d = dc_replace(d, broadcast=None)
+        return d
+
+    state.planner = Planner("nbo", plan)
+    decisions = plan_all(state)
+    first, second = seen[:3], seen[3:]
+    assert [v.agent for v in first] == [v.agent for v in second] == [0, 1, 2]
+    assert all(v.plans == tuple(before) for v in first)
+    for view in second:
+        assert view.plans[0].step == view.plans[1].step == 1  # the first round's
+        assert view.plans[2] is before[2]  # a failed first solve keeps its plan of step 0
+    # the second round's decision is flown, and it took both rounds' time
+    assert all(d.plan.seconds > 0 for d in decisions)
+    again = inner(second[0])
+    np.testing.assert_array_equal(again.control, decisions[0].control)
+
+
+def test_rounds_keep_the_separation_on_the_stress_slice_and_a_run_is_deterministic(three_uav):
+    for rounds in ("two", "sequential"):
+        sc = replace(
+            three_uav,
+            **{"planner.coordination": "shared", "planner.plan_rounds": rounds, "steps": 6},
+        )
+        a, b = run(sc, seed=4), run(sc, seed=4)
+        assert without_timings(a.metrics) == without_timings(b.metrics)
+        assert a.metrics["separation_violations"] == 0
+        assert a.metrics["min_uav_distance_between_steps"] >= sc.min_separation - 1e-6

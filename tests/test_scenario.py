@@ -162,6 +162,8 @@ def test_a_key_changes_the_model_key_exactly_when_declared_to(path):
     fixed = {"uav.min_separation": 0.0}
     if path == "sensor.clutter_rate":
         fixed["sensor.max_range"] = 500.0
+    if path == "planner.plan_rounds":  # rounds exchange broadcast plans: shared plans
+        fixed["planner.coordination"] = "shared"
     base = parse_scenario(data, "b.yaml", fixed)
     k = KEYS[path]
     if k.choices is not None and len(k.choices) == 1:  # one choice (world.aircraft): no other
