@@ -428,24 +428,23 @@ class NBOProblem:
         d2 = np.sum((positions[: s.horizon, a] - positions[: s.horizon, b]) ** 2, axis=-1)
         return link_length(d2)
 
-    def comm_costs(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    def comm_costs(
+        self, x: np.ndarray, p: np.ndarray, positions: np.ndarray | None = None
+    ) -> np.ndarray:
         """(H,) the comm term of each stage cost at plan x, in numpy: beta alpha (D_k +
         no_path_k no_path_cost), D_k the fixed links plus the sum of :func:`link_length`
         over the used links with a planned UAV at node k, in the NLP's order (the
-        ``cost_terms`` comm output without the belief)."""
+        ``cost_terms`` comm output without the belief). ``positions``: :meth:`positions` of
+        (x, p) when the caller has them (they do not depend on p's comm part)."""
         s, sc = self.structure, self.scenario
-        pos = self.positions(x, p)
+        pos = self.positions(x, p) if positions is None else positions
         group = {name: p[slice(*self.p_groups[name])] for name in ("link_use", "no_path", "beta")}
         use = group["link_use"].reshape((s.n_pairs, s.horizon), order="F")
         fixed = p[slice(*self.p_groups["fixed_links"])] if "fixed_links" in self.p_groups else None
-        pairs = [
-            (n, a, b)
-            for n, (a, b) in enumerate(pair_index(s.n_uavs))
-            if fixed is None or min(a, b) < s.n_planned
-        ]
+        pairs = _comm_pairs(s.n_uavs, s.n_planned if fixed is not None else s.n_uavs)
         terms = [[]] * s.horizon
-        if pairs:
-            n, a, b = (np.array(v, int) for v in zip(*pairs, strict=True))
+        if pairs is not None:
+            n, a, b = pairs
             d = pos[: s.horizon, a] - pos[: s.horizon, b]  # (H, pairs, 2)
             d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
             terms = (use[n].T * link_length(d2)).tolist()
@@ -625,6 +624,14 @@ class NBOProblem:
             old = self.controls(previous)
             controls = np.concatenate([old[:, 1:], old[:, -1:]], axis=1)
         return self.rollout(uav_states, controls)
+
+
+@functools.lru_cache(maxsize=8)
+def _comm_pairs(n_uavs: int, n_planned: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(pair index, a, b) of the UAV pairs a < b with a planned UAV (all pairs when every UAV
+    is planned), in pair order; None when there is none."""
+    rows = [(n, a, b) for n, (a, b) in enumerate(pair_index(n_uavs)) if min(a, b) < n_planned]
+    return tuple(np.array(v, int) for v in zip(*rows, strict=True)) if rows else None
 
 
 @functools.lru_cache(maxsize=8)

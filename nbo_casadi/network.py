@@ -13,8 +13,11 @@ strictly shorter one; neighbours visited in index order), which the tests check.
 
 from __future__ import annotations
 
+import functools
 import heapq
+from collections.abc import Mapping
 from itertools import combinations
+from types import MappingProxyType
 
 import numpy as np
 
@@ -83,9 +86,15 @@ def path_length(
     return length if path is not None else no_path_cost
 
 
-def pair_index(n_uavs: int) -> dict[tuple[int, int], int]:
-    """Index of each unordered UAV pair (a < b), the order links are encoded in the NLP."""
-    return {pair: n for n, pair in enumerate(combinations(range(n_uavs), 2))}
+def pair_index(n_uavs: int) -> Mapping[tuple[int, int], int]:
+    """Index of each unordered UAV pair (a < b), the order links are encoded in the NLP (one
+    read-only mapping per N)."""
+    return _pair_index(n_uavs)
+
+
+@functools.lru_cache(maxsize=16)
+def _pair_index(n_uavs: int) -> Mapping[tuple[int, int], int]:
+    return MappingProxyType({pair: n for n, pair in enumerate(combinations(range(n_uavs), 2))})
 
 
 def path_links(path: list[int]) -> list[tuple[int, int]]:

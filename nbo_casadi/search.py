@@ -472,7 +472,7 @@ class SequenceScorer:
             p_o = problem.pack_params(inputs, comm)
             delta = (p_o - self.base)[rows]
             if self.split:  # c_k of option o at every step k at once
-                step_comm = problem.comm_costs(self.x, p_o)
+                step_comm = problem.comm_costs(self.x, p_o, positions)
             for k, opts in enumerate(self.options):
                 if o < len(opts):
                     self.delta[:, self.offset[k] + o] = np.where(step_of[rows] == k, delta, 0.0)

@@ -11,8 +11,9 @@ the joint kinematics, up to JOINT_MAX UAVs as joint does (a joint 16 x 16 NLP ta
 seed). The statistics read from them: per N and mode the mean error and comm with their
 SEM, the least UAV distance and the steps closer than the separation over all runs, the
 decision time (the median of the runs' median wall times per decision, and the largest of
-their p95s, after the first step, whose decisions build or load the NLPs), the error relative to centralized where it runs, and the paired differences
-of each mode against joint and against greedy.
+their p95s, after the first step, whose decisions build or load the NLPs), the error
+relative to centralized where it runs, and the paired differences of each mode against
+joint and against greedy.
 """
 
 from __future__ import annotations
@@ -172,7 +173,7 @@ def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
     fig.suptitle(
         f"Scaling the team: nbo at beta = {results['beta']:g} in each coordination mode and "
         f"the references; {results['runs']} paired runs per point (decision times: wall, "
-        "the median of the runs' medians)"
+        "the median of the runs' medians after the first step)"
     )
     fig.tight_layout()
     return {"scaling": save(fig, out / "scaling.png", small)}
