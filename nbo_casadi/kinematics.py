@@ -62,6 +62,17 @@ def lag_coefficient(T: float, tau: float) -> float:
     return math.exp(-T / tau) if tau > 0 else 0.0
 
 
+def lagged_bank(phi, bank, T: float, tau: float):
+    """(the step's mean flown bank, the flown bank at its end) of a first-order bank lag
+    ``tau`` from flown ``bank`` under the command ``phi`` held over the step (module
+    docstring); ``(phi, phi)`` without a lag. Works on numpy arrays."""
+    a = lag_coefficient(T, tau)
+    mean_bank = phi
+    if a > 0:
+        mean_bank = phi + (bank - phi) * (tau / T) * (1.0 - a)
+    return mean_bank, phi + (bank - phi) * a
+
+
 def flown_step(
     s,
     a,
@@ -80,16 +91,13 @@ def flown_step(
     f, phi = float(a[0]), float(a[1])
     V = s[2]
     ref = V if speed_ref is None else speed_ref
-    a_phi = lag_coefficient(sc.T, sc.bank_time_constant)
-    mean_bank = phi
-    if a_phi > 0:
-        mean_bank = phi + (bank - phi) * (sc.bank_time_constant / sc.T) * (1.0 - a_phi)
+    mean_bank, next_bank = lagged_bank(phi, bank, sc.T, sc.bank_time_constant)
     nxt = uav_step(s, np.array([f, mean_bank]), sc.T, sc.g)
     if drift is not None:
         nxt[0:2] += np.asarray(drift, float) * sc.T
     ref_next = float(np.clip(ref + f * sc.T, sc.v_min, sc.v_max))
     nxt[2] = ref_next + (V - ref_next) * lag_coefficient(sc.T, sc.speed_time_constant)
-    return nxt, phi + (bank - phi) * a_phi, ref_next
+    return nxt, next_bank, ref_next
 
 
 def level_flight() -> np.ndarray:

@@ -1,7 +1,7 @@
-"""The windowed centre loiter of tools/window_loiter_room.py (docs/model.md, 11): its window
-is the flight of the world's own flown_step, and flown closed loop through a bank lag under
-bounded gusts (constant, rotating, toward the worst side, random) it stays in the disk the
-tool computes for it."""
+"""The windowed centre loiter (nbo_casadi/centre_loiter.py, docs/model.md, 11): its window is
+the flight of the world's own flown_step, and flown closed loop through a bank lag under
+bounded gusts (constant, rotating, outward, random) it stays in the disk it computes for
+itself, and leaves it at three times the bound."""
 
 from __future__ import annotations
 
@@ -10,13 +10,12 @@ import math
 import numpy as np
 import pytest
 
+from nbo_casadi import centre_loiter as cl
 from nbo_casadi.kinematics import flown_step
 from nbo_casadi.scenario import replace
 
-from .conftest import load_tool
-
-tool = load_tool("window_loiter_room")
 TAU, B, V, PHI_B, M = 1.0, 1.0, 20.0, math.radians(25.0), 8
+T, G, PHI_MAX = 1.0, 9.81, math.radians(45.0)
 
 
 def _scene(two_uav):
@@ -29,16 +28,13 @@ def _rot(theta):
 
 
 def _centre(state):
-    turn = tool.G * tool.T * math.tan(PHI_B) / state[2]
-    rho = state[2] * tool.T / (2 * math.sin(turn / 2))
-    off = math.pi / 2 - turn / 2
-    return state[0:2] + rho * np.array([math.cos(state[3] + off), math.sin(state[3] + off)])
+    return cl.centre(state, PHI_B, T, G)
 
 
 def test_the_tools_window_is_the_flown_step_flight(two_uav):
     sc = _scene(two_uav)
     alpha, beta, phi_f0 = np.array([0.03]), np.array([-0.02]), PHI_B + 0.02
-    D, phi, phi_f = tool.window(V, PHI_B, M, TAU, phi_f0, alpha, beta)
+    D, phi, phi_f = cl.window(V, PHI_B, M, T, G, TAU, phi_f0, alpha, beta)
     s, bank = np.array([0.0, 0.0, V, 0.0]), phi_f0
     start = _centre(s)
     for j in range(M):
@@ -63,33 +59,27 @@ def _gusts(kind, rng):
 @pytest.mark.parametrize("kind", ["constant", "rotating", "random", "outward"])
 def test_flown_closed_loop_it_stays_in_its_disk(two_uav, kind):
     sc = _scene(two_uav)
-    radius = tool.disk(V, PHI_B, M, TAU, B)
-    assert radius is not None
+    radius, _ = cl.disk_radius(V, PHI_B, M, T, G, TAU, B, PHI_MAX)
     gust = _gusts(kind, np.random.default_rng(3))
     # commit at full right bank: the roll-in to phi_b, its gust-free centre the disk's
-    s, bank = np.array([0.0, 0.0, V, 0.3]), -tool.PHI_MAX
-    a, c = tool.lag(TAU)
-    free, free_bank = s.copy(), bank
-    while abs(free_bank - PHI_B) > 1e-3:
-        phi = min(tool.PHI_MAX, max(-tool.PHI_MAX, (PHI_B - c * free_bank) / (1 - c)))
-        free, free_bank, _ = flown_step(free, [0.0, phi], sc, None, free_bank, V)
-    centre = _centre(free)
+    s, bank = np.array([0.0, 0.0, V, 0.3]), -PHI_MAX
+    _, centre, _ = cl.roll_in(s, bank, PHI_B, T, G, TAU, PHI_MAX, 1e-3)
     farthest, k = 0.0, 0
-    while abs(bank - PHI_B) > 1e-3:  # the same roll-in, with the gusts
-        phi = min(tool.PHI_MAX, max(-tool.PHI_MAX, (PHI_B - c * bank) / (1 - c)))
+    while abs(bank - PHI_B) > 1e-3:  # the same roll-in, flown with the gusts
+        phi = cl.roll_command(PHI_B, bank, T, TAU, PHI_MAX)
         before = s[0:2]
         s, bank, _ = flown_step(s, [0.0, phi], sc, gust(k, _centre(s) - centre), bank, V)
         farthest = max(farthest, np.linalg.norm(before - centre), np.linalg.norm(s[0:2] - centre))
         k += 1
     for _ in range(40):  # 40 windows
         z0 = _rot(-s[3]) @ (_centre(s) - centre)  # the offset in the window's frame
-        x, residual = tool.solve(V, PHI_B, M, TAU, bank, z0[None])
+        x, residual = cl.solve(V, PHI_B, M, T, G, TAU, bank, z0[None])
         assert residual < 1e-9
-        _, phi, _ = tool.window(V, PHI_B, M, TAU, bank, x[:, 0], x[:, 1])
+        _, phi, _ = cl.window(V, PHI_B, M, T, G, TAU, bank, x[:, 0], x[:, 1])
         for j in range(M):
             s, bank, _ = flown_step(s, [0.0, phi[j, 0]], sc, gust(k, _centre(s) - centre), bank, V)
             farthest = max(farthest, np.linalg.norm(s[0:2] - centre))
             k += 1
     # every position (and so every straight step, within b T of its chord) in the disk
-    assert farthest + B * tool.T <= radius
+    assert farthest + B * T <= radius
     assert farthest > radius - 15.0  # and not loose: the flights come within 15 m of it

@@ -1,0 +1,234 @@
+"""The backup loiter under bounded gusts with a bank lag: the windowed centre loiter
+(docs/model.md, 11, "The windowed centre loiter").
+
+The centre. A UAV at (p, theta) on the polygon of turn Delta = g T tan(phi_b) / V and circle
+rho = V T / (2 sin(Delta / 2)) keeps its centre c = p + rho e(theta + pi/2 - Delta/2) (left
+loiter; a right one is its mirror image) fixed step after step, and a gust g_k moves it by
+exactly g_k; a step that turns by Delta + eps moves it by rho (e(psi + eps) - e(psi)). Heading,
+bank and speed do not depend on the position, so over any stretch flown open loop the
+centre is its gust-free rollout plus the sum of the stretch's gusts, exactly.
+
+The windows. Every m steps the UAV picks, from its state, the turn modulation
+
+    eps_j = w_j (alpha cos(j Delta) + beta sin(j Delta)),  w_j = sin^2(pi (j + 1/2) / m)
+
+whose gust-free rollout ends with the centre on the committed c* (:func:`solve`, Newton on
+alpha and beta), and flies it through the bank lag by inverting it: the command phi = (phibar
+- c phi_f) / (1 - c) flies the wanted mean bank phibar = atan((Delta + eps) V / (g T))
+exactly (c = (tau / T)(1 - exp(-T / tau)), :func:`nbo_casadi.kinematics.lagged_bank`). Each
+window ends with the centre within m b T of c*; within one the centre is within |z_0 + D_j|
++ j b T of it (z_0 its start offset, D_j its gust-free centre path), every position within
+rho of its centre and every straight step within rho + b T.
+
+The commit. From any flown bank the UAV first rolls to phi_b through the lag, the command
+clipped to phi_max, until its flown bank is within the lag's carried error of phi_b
+(:func:`roll_in`); the disk's centre is the gust-free roll-in's last centre.
+
+:func:`disk_radius` checks a loiter bank and window at one speed over start offsets in 16
+directions and 4 sizes, the carried bank error either way and both full banks at commit,
+and returns the radius of the disk that holds the whole flight; :func:`window_loiter` picks,
+for a scenario's limits, the loiter bank and window with the smallest disk at the middle
+speed that pass at every sampled speed. The speed is held (no speed lag).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from .kinematics import lag_coefficient, lagged_bank, uav_step
+from .loiter import LoiterError, polygon_radius
+
+SPEED_SAMPLES = 11  # speeds in [Vmin, Vmax] at which a loiter is checked
+DIRECTIONS = 16  # start offsets checked per size
+SIZES = (0.25, 0.5, 0.75, 1.0)  # start offsets checked, as shares of m b T
+BANKS_DEG = (10.0, 15.0, 20.0, 25.0, 30.0, 35.0)  # loiter banks tried
+WINDOWS = (4, 6, 8, 10, 12, 16)  # window lengths tried
+SOLVE_TOL = 1e-9  # m: how close a window's gust-free centre must end to c*
+MAX_ROLL_IN = 40  # steps of roll-in tried before a commit is given up
+NEWTON_STEPS = 30
+
+
+def lag_share(T: float, tau: float) -> float:
+    """c = (tau / T)(1 - a): the share of the step's start bank in its mean flown bank."""
+    return (tau / T) * (1.0 - lag_coefficient(T, tau)) if tau > 0 else 0.0
+
+
+def _offset(turn: float) -> float:
+    return math.pi / 2 - turn / 2
+
+
+def centre(state, phi_b: float, T: float, g: float) -> np.ndarray:
+    """The left loiter polygon's centre of ``state`` (p, q, V, theta) at bank phi_b."""
+    V, theta = float(state[2]), float(state[3])
+    turn = g * T * math.tan(phi_b) / V
+    rho = polygon_radius(V, T, turn)
+    off = _offset(turn)
+    return np.array(
+        [state[0] + rho * math.cos(theta + off), state[1] + rho * math.sin(theta + off)]
+    )
+
+
+def window(V, phi_b, m, T, g, tau, phi_f0, alpha, beta):
+    """The gust-free flight of one window from (0, 0) heading 0 (left loiter): (the centre
+    path D_j, j = 0..m, relative to the start centre, (m + 1, n, 2); the commands (m, n);
+    the flown bank at its end (n,)), vectorised over alpha, beta (n,)."""
+    c = lag_share(T, tau)
+    turn = g * T * math.tan(phi_b) / V
+    rho = polygon_radius(V, T, turn)
+    off = _offset(turn)
+    n = np.broadcast(alpha, beta).shape
+    s = np.zeros((4,) + n)
+    s[2] = V
+    phi_f = np.full(n, phi_f0, float)
+
+    def centre_of(s):
+        return np.stack([s[0] + rho * np.cos(s[3] + off), s[1] + rho * np.sin(s[3] + off)], -1)
+
+    centres, commands = [centre_of(s)], []
+    for j in range(m):
+        w = math.sin(math.pi * (j + 0.5) / m) ** 2
+        eps = w * (alpha * math.cos(j * turn) + beta * math.sin(j * turn))
+        wanted = np.arctan((turn + eps) * V / (g * T))
+        phi = (wanted - c * phi_f) / (1.0 - c)
+        commands.append(phi)
+        mean_bank, phi_f = lagged_bank(phi, phi_f, T, tau)
+        s = uav_step(s, np.stack([np.zeros(n), mean_bank]), T, g)
+        centres.append(centre_of(s))
+    return np.stack(centres) - centres[0], np.stack(commands), phi_f
+
+
+def solve(V, phi_b, m, T, g, tau, phi_f0, z0):
+    """(alpha, beta) (n, 2) of the windows that end with the centre on c* from start offsets
+    z0 (n, 2) (in the window's frame), by Newton with a finite-difference Jacobian; and the
+    largest residual [m]."""
+    x = np.zeros((len(z0), 2))
+    h = 1e-6
+    for _ in range(NEWTON_STEPS):
+        D, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1])
+        r = z0 + D[-1]
+        if np.max(np.linalg.norm(r, axis=1)) < SOLVE_TOL:
+            break
+        Da, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0] + h, x[:, 1])
+        Db, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1] + h)
+        J = np.stack([(Da[-1] - D[-1]) / h, (Db[-1] - D[-1]) / h], -1)
+        x = x - np.linalg.solve(J, r[..., None])[..., 0]
+    D, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1])
+    return x, float(np.max(np.linalg.norm(z0 + D[-1], axis=1)))
+
+
+def check_windows(V, phi_b, m, T, g, tau, b, phi_max, carried):
+    """Over the start offsets up to m b T and the flown-bank errors 0 and +-``carried``: (the
+    largest centre excursion max_j |z_0 + D_j| + j b T [m], the largest |phi_f - phi_b| at a
+    window's end), or None when a solve misses c* or a command exceeds phi_max."""
+    delta = b * T
+    angles = np.linspace(0.0, 2 * math.pi, DIRECTIONS, endpoint=False)
+    z0 = np.array(
+        [[s * m * delta * math.cos(t), s * m * delta * math.sin(t)] for s in SIZES for t in angles]
+    )
+    worst, end_error = 0.0, 0.0
+    for e in (-carried, 0.0, carried):
+        x, residual = solve(V, phi_b, m, T, g, tau, phi_b + e, z0)
+        if not residual < SOLVE_TOL:
+            return None
+        D, phi, phi_f = window(V, phi_b, m, T, g, tau, phi_b + e, x[:, 0], x[:, 1])
+        if np.max(np.abs(phi)) > phi_max:
+            return None
+        steps = np.arange(m + 1)[:, None] * delta
+        worst = max(worst, float(np.max(np.linalg.norm(z0[None] + D, axis=-1) + steps)))
+        end_error = max(end_error, float(np.max(np.abs(phi_f - phi_b))))
+    return worst, end_error
+
+
+def roll_command(phi_b, bank, T, tau, phi_max) -> float:
+    """The roll-in's command: the inverted lag toward phi_b, clipped to phi_max."""
+    c = lag_share(T, tau)
+    return min(phi_max, max(-phi_max, (phi_b - c * bank) / (1.0 - c)))
+
+
+def roll_in(state, bank, phi_b, T, g, tau, phi_max, carried, b=0.0):
+    """(K, the gust-free roll-in's last centre, the farthest roll-in position from it plus
+    k b T at step k [m]) from ``state`` with flown ``bank`` (left loiter), K the first step
+    with |phi_f - phi_b| <= carried; None if that takes more than MAX_ROLL_IN steps."""
+    s, path = np.asarray(state, float), []
+    for K in range(MAX_ROLL_IN + 1):
+        path.append(s[0:2])
+        if abs(bank - phi_b) <= carried:
+            c = centre(s, phi_b, T, g)
+            far = max(float(np.hypot(*(q - c))) + k * b * T for k, q in enumerate(path))
+            return K, c, far
+        phi = roll_command(phi_b, bank, T, tau, phi_max)
+        mean_bank, bank = lagged_bank(phi, bank, T, tau)
+        s = uav_step(s, np.array([0.0, mean_bank]), T, g)
+    return None
+
+
+def disk_radius(V, phi_b, m, T, g, tau, b, phi_max):
+    """(the disk radius [m] that holds the loiter's whole flight at speed V, the lag's
+    carried bank error [rad]), or None (module docstring)."""
+    carried = 0.0
+    for _ in range(20):  # the carried bank error at a window's start: a bound it keeps
+        out = check_windows(V, phi_b, m, T, g, tau, b, phi_max, carried)
+        if out is None:
+            return None
+        worst, end_error = out
+        if end_error <= carried:
+            break
+        carried = 1.1 * end_error + 1e-6
+    else:
+        return None
+    carried = max(carried, 1e-3)
+    radius = polygon_radius(V, T, g * T * math.tan(phi_b) / V) + worst + b * T
+    for bank in (-phi_max, phi_max):
+        r = roll_in([0.0, 0.0, V, 0.0], bank, phi_b, T, g, tau, phi_max, carried, b)
+        if r is None:
+            return None
+        K, _, far = r
+        if K > m:  # the first window starts farther out than the steady ones
+            first = check_windows(V, phi_b, K, T, g, tau, b, phi_max, carried)
+            if first is None:
+                return None
+            radius = max(
+                radius, polygon_radius(V, T, g * T * math.tan(phi_b) / V) + first[0] + b * T
+            )
+        radius = max(radius, far + b * T)
+    return radius, carried
+
+
+@functools.lru_cache(maxsize=32)
+def _window_loiter(T, g, phi_max, v_min, v_max, tau, b):
+    speeds = np.linspace(v_min, v_max, SPEED_SAMPLES)
+    mid = SPEED_SAMPLES // 2
+    best = None
+    for phi_deg in BANKS_DEG:
+        phi_b = math.radians(phi_deg)
+        if phi_b >= phi_max:
+            continue
+        for m in WINDOWS:
+            out = [disk_radius(float(V), phi_b, m, T, g, tau, b, phi_max) for V in speeds]
+            if any(o is None for o in out):
+                continue
+            radii = tuple(o[0] for o in out)
+            if best is None or radii[mid] < best[2][mid]:
+                best = (phi_b, m, radii, max(o[1] for o in out), tuple(float(V) for V in speeds))
+    return best
+
+
+def window_loiter(scenario):
+    """(phi_b, m, radius per sampled speed, carried bank error, the speeds) of the scenario's
+    windowed loiter (module docstring). Raises :class:`~nbo_casadi.loiter.LoiterError` when
+    no bank and window of those tried pass."""
+    sc = scenario
+    out = _window_loiter(
+        sc.T, sc.g, sc.phi_max, sc.v_min, sc.v_max, sc.bank_time_constant, sc.gust_bound
+    )
+    if out is None:
+        raise LoiterError(
+            f"a gust bound of {sc.gust_bound:g} m/s with a bank lag of "
+            f"{sc.bank_time_constant:g} s cannot be rejected by the windowed loiter with speeds "
+            f"[{sc.v_min:g}, {sc.v_max:g}] m/s, bank {math.degrees(sc.phi_max):g} deg and "
+            f"T = {sc.T:g} s (docs/model.md, 11)"
+        )
+    return out
