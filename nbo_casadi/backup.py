@@ -50,7 +50,7 @@ from itertools import product
 
 import numpy as np
 
-from . import loiter
+from . import centre_loiter, loiter
 from .backend import column, ops
 from .kinematics import flown_step, uav_step_clipped
 
@@ -68,8 +68,19 @@ def robust(scenario) -> bool:
     return scenario.gust_bound > 0 and scenario.robust_separation
 
 
+def windowed(scenario) -> bool:
+    """Whether the backup is the windowed centre loiter of :mod:`nbo_casadi.centre_loiter`:
+    a gust bound with a bank lag (and no speed lag), with ``planner.robust_separation``."""
+    return (
+        robust(scenario) and scenario.bank_time_constant > 0 and scenario.speed_time_constant == 0
+    )
+
+
 def backup_bank(scenario) -> float:
-    """The backup's nominal bank: phi_max, or the loiter bank phi_b under a gust bound."""
+    """The backup's nominal bank: phi_max, or the loiter bank phi_b under a gust bound (the
+    windowed loiter's with a bank lag)."""
+    if windowed(scenario):
+        return centre_loiter.window_loiter(scenario)[0]
     return loiter.loiter_bank(scenario) if robust(scenario) else scenario.phi_max
 
 
@@ -99,7 +110,90 @@ def backup_disk(state, side, scenario):
     rho = backup_radius(V, scenario)
     psi = theta + side * (math.pi / 2.0 - turn_per_step(V, scenario) / 2.0)
     centre = column(state[0] + rho * m.cos(psi), state[1] + rho * m.sin(psi))
+    if windowed(scenario):  # the plans' rows: the loiter's circle and its widest room
+        return centre, rho + window_pad(scenario)
     return centre, (rho + gust_margin(scenario) if robust(scenario) else rho)
+
+
+def window_pad(scenario) -> float:
+    """The windowed loiter's largest room beyond its circle over the sampled speeds [m]: what
+    the plans' rows add to the circle (the protocol holds each UAV to its own disk,
+    :func:`window_disk`)."""
+    phi_b, _, radii, _, speeds = centre_loiter.window_loiter(scenario)
+    sc = scenario
+    return max(
+        r - loiter.polygon_radius(V, sc.T, sc.g * sc.T * math.tan(phi_b) / V)
+        for V, r in zip(speeds, radii, strict=True)
+    )
+
+
+def _mirrored(state, side: int) -> np.ndarray:
+    """A right (side -1) loiter's state in the mirror image where it loiters left."""
+    s = np.array(state, float)
+    if side < 0:
+        s[1], s[3] = -s[1], -s[3]
+    return s
+
+
+def _mirror_point(point, side: int) -> np.ndarray:
+    """A point in (or back from) that mirror image."""
+    p = np.array(np.ravel(point), float)
+    if side < 0:
+        p[1] = -p[1]
+    return p
+
+
+def window_disk(state, side: int, scenario, bank: float):
+    """(c, r): the disk holding the whole windowed-loiter flight (:mod:`nbo_casadi.
+    centre_loiter`) of a UAV at ``state`` with flown ``bank``: centred on the gust-free
+    roll-in's last centre, its radius the loiter's at the speed (the larger of the two
+    sampled speeds around it) or the roll-in's farthest position plus b T, plus 1e-6 m."""
+    sc = scenario
+    phi_b, _, radii, roll_tol, speeds = centre_loiter.window_loiter(sc)
+    out = centre_loiter.roll_in(
+        _mirrored(state, side),
+        side * bank,
+        phi_b,
+        sc.T,
+        sc.g,
+        sc.bank_time_constant,
+        sc.phi_max,
+        roll_tol,
+        sc.gust_bound,
+    )
+    if out is None:
+        raise ValueError("the windowed loiter's roll-in did not reach its bank")
+    _, centre, far = out
+    V = float(state[2])
+    hi = min(int(np.searchsorted(speeds, V)), len(speeds) - 1)
+    lo = max(hi - 1, 0)
+    radius = max(radii[lo], radii[hi], far + sc.gust_bound * sc.T)
+    return column(*_mirror_point(centre, side)), radius + 1e-6
+
+
+def window_command(side: int, scenario, state, disk, bank: float, program):
+    """(the control, the program after it) of a UAV flying its windowed loiter about the
+    committed ``disk``'s centre from ``state`` with flown ``bank``. ``program``: the rest
+    of the window it is in (a tuple of bank commands, left-loiter frame, and how many it
+    has flown), or None. The roll-in's command until the flown bank is within the roll-in
+    tolerance of phi_b, then a window's commands, each solved from the state at its start."""
+    sc = scenario
+    phi_b, m, _, roll_tol, _ = centre_loiter.window_loiter(sc)
+    tau = sc.bank_time_constant
+    if program is not None and program[1] < len(program[0]):
+        commands, j = program
+        return np.array([0.0, side * commands[j]]), (commands, j + 1)
+    s, b = _mirrored(state, side), side * float(bank)
+    if abs(b - phi_b) > roll_tol:
+        phi = centre_loiter.roll_command(phi_b, b, sc.T, tau, sc.phi_max)
+        return np.array([0.0, side * phi]), None
+    theta = s[3]
+    rot = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
+    z0 = rot @ (centre_loiter.centre(s, phi_b, sc.T, sc.g) - _mirror_point(disk[0], side))
+    x, _ = centre_loiter.solve(s[2], phi_b, m, sc.T, sc.g, tau, b, z0[None])
+    _, phis, _ = centre_loiter.window(s[2], phi_b, m, sc.T, sc.g, tau, b, x[:, 0], x[:, 1])
+    commands = tuple(float(np.clip(p, -sc.phi_max, sc.phi_max)) for p in phis[:, 0])
+    return np.array([0.0, side * commands[0]]), (commands, 1)
 
 
 def disk_margin(disk_a, disk_b, s: float) -> float:
@@ -109,10 +203,15 @@ def disk_margin(disk_a, disk_b, s: float) -> float:
     return float(np.hypot(*(np.asarray(ca_) - np.asarray(cb)))) - ra - rb - s
 
 
-def backup_control(side: int, scenario, state=None, disk=None) -> np.ndarray:
+def backup_control(
+    side: int, scenario, state=None, disk=None, bank: float = 0.0, program=None
+) -> np.ndarray:
     """The backup's control: hold the speed and bank fully to ``side``, (0, side phi_max);
     under a gust bound, the loiter's aim law about the committed ``disk`` from ``state``
-    (:func:`nbo_casadi.loiter.aim_bank`)."""
+    (:func:`nbo_casadi.loiter.aim_bank`), and with a bank lag too the windowed loiter's
+    command from the flown ``bank`` and the UAV's ``program`` (:func:`window_command`)."""
+    if windowed(scenario):
+        return window_command(side, scenario, state, disk, bank, program)[0]
     if not robust(scenario):
         return np.array([0.0, side * scenario.phi_max])
     (centre, radius) = disk
@@ -126,6 +225,12 @@ def lagged(scenario) -> bool:
     :func:`nbo_casadi.kinematics.flown_step`, disks by :func:`flown_backup_disk`."""
     lags = scenario.bank_time_constant > 0 or scenario.speed_time_constant > 0
     return lags and scenario.robust_separation and not robust(scenario)
+
+
+def flies_lags(scenario) -> bool:
+    """Whether the protocol's next states are the lagged flown_step's: the known lags in calm
+    air (:func:`lagged`) or the windowed loiter's bank lag under a gust bound."""
+    return lagged(scenario) or windowed(scenario)
 
 
 def start_autopilot(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,6 +302,8 @@ def protocol_disk(state, side: int, scenario, autopilot=None, i: int = 0):
     """The disk the protocol holds UAV ``i`` to from ``state``: :func:`flown_backup_disk`
     with its flown bank and speed reference (``autopilot``, (banks, speed refs)) when the
     lags are flown, else :func:`backup_disk`."""
+    if windowed(scenario):
+        return window_disk(state, side, scenario, 0.0 if autopilot is None else autopilot[0][i])
     if autopilot is None or not lagged(scenario):
         return backup_disk(state, side, scenario)
     return flown_backup_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
@@ -206,7 +313,7 @@ def protocol_step(state, control, scenario, autopilot=None, i: int = 0):
     """(next state, the autopilot after it) of UAV ``i`` under ``control``: the exact
     flown_step where the lags are flown (calm air), else uav_step_clipped."""
     sc = scenario
-    if autopilot is None or not lagged(sc):
+    if autopilot is None or not flies_lags(sc):
         return uav_step_clipped(state, control, sc.T, sc.g, sc.v_min, sc.v_max), autopilot
     nxt, bank, ref = flown_step(state, control, sc, None, autopilot[0][i], autopilot[1][i])
     banks, refs = np.array(autopilot[0], float), np.array(autopilot[1], float)
@@ -216,7 +323,7 @@ def protocol_step(state, control, scenario, autopilot=None, i: int = 0):
 
 def disks_of(states: np.ndarray, sides, scenario, autopilot=None) -> list:
     """Every UAV's backup disk from its state and side (and autopilot: protocol_disk)."""
-    if autopilot is None and lagged(scenario):
+    if autopilot is None and flies_lags(scenario):
         autopilot = start_autopilot(states)
     return [
         protocol_disk(s, side, scenario, autopilot, i)
@@ -242,9 +349,10 @@ def outside_guarantee(scenario) -> str | None:
     gusts = sc.gust_std > 0 or (sc.gust_model == "toward-nearest" and sc.gust_bound > 0)
     if not sc.robust_separation and (lags or gusts):
         return "the calm-air margins (planner.robust_separation: false) in a disturbed world"
-    if lags and sc.gust_bound > 0:
+    if lags and sc.gust_bound > 0 and not windowed(sc):
         return (
-            "bank or speed lags with a gust bound: the gust loiter assumes the bank flown at once"
+            "a speed lag with a gust bound: the windowed loiter holds a settled speed "
+            "(docs/model.md, 11)"
         )
     if sc.gust_std > 0 and sc.gust_bound <= 0:
         return "Gaussian gusts (wind.gust_std) with no wind.gust_bound to keep the margins for"
@@ -333,18 +441,22 @@ def propose(
     backup_reason: str | None = None,
     disks: list | None = None,
     autopilot=None,
+    programs=None,
 ) -> Proposal:
     """Step 1 of the protocol (module docstring) for ``agent``'s planned ``control``: the
     side whose disk at the next state has the larger least margin against the certified
     partners' committed disks (``disks``; default: from the states and sides; the committed
     side on a tie), if that margin is >= b T (0 in calm air); else the backup.
     ``backup_reason`` set: the planner has no plan, propose the backup. ``autopilot``:
-    every UAV's (flown bank, speed reference) where the lags are flown (``lagged``)."""
+    every UAV's (flown bank, speed reference) where the lags are flown (``flies_lags``);
+    ``programs``: every UAV's windowed-loiter program (:func:`window_command`)."""
     sc = scenario
     states = np.asarray(states, float)
     disks = disks_of(states, sides, sc, autopilot) if disks is None else disks
     own_side = int(sides[agent])
-    own_backup = backup_control(own_side, sc, states[agent], disks[agent])
+    own_backup = backup_control(
+        own_side, sc, states[agent], disks[agent], *_loiter_memory(autopilot, programs, agent)
+    )
     if backup_reason is not None:
         return Proposal(agent, own_backup, own_side, True, backup_reason)
     nxt, after = protocol_step(states[agent], control, sc, autopilot, agent)
@@ -370,6 +482,25 @@ def propose(
     )
 
 
+def _loiter_memory(autopilot, programs, i: int) -> tuple[float, object]:
+    """(flown bank, windowed-loiter program) of UAV ``i``, (0, None) where there are none."""
+    bank = 0.0 if autopilot is None else float(autopilot[0][i])
+    return bank, None if programs is None else programs[i]
+
+
+def next_programs(decisions, states, sides, scenario, disks, autopilot, programs) -> list:
+    """Every UAV's windowed-loiter program after the step: advanced by the command it flew
+    where it flew its backup (t = 0), None where it flew a control (it commits anew)."""
+    out = []
+    for i, d in enumerate(decisions):
+        if d.blend != 0.0:
+            out.append(None)
+            continue
+        bank, program = _loiter_memory(autopilot, programs, i)
+        out.append(window_command(int(sides[i]), scenario, states[i], disks[i], bank, program)[1])
+    return out
+
+
 def priority(n_uavs: int, step: int) -> list[int]:
     """The step's priority order of step 2: agent (step mod N) first, then on cyclically."""
     return [(step + i) % n_uavs for i in range(n_uavs)]
@@ -387,6 +518,7 @@ def accepted(
     step,
     disks: list | None = None,
     autopilot=None,
+    programs=None,
 ) -> tuple[np.ndarray, int, float, str | None]:
     """Step 2 of the protocol for ``agent`` from every agent's broadcast proposal: (control,
     side, t, why). In the step's :func:`priority` order each agent's final disk is settled
@@ -397,7 +529,7 @@ def accepted(
     partner's disk was in the way). ``disks``: the committed disks (default: from the states
     and sides). Under a gust bound a disk reached by a control is known to b T, so a
     candidate needs a margin of b T against a committed disk and 2 b T against another
-    reached one. ``autopilot``: as in :func:`propose`. Every agent computes the same
+    reached one. ``autopilot``, ``programs``: as in :func:`propose`. Every agent computes the same
     answers, from the same broadcast data."""
     sc = scenario
     states = np.asarray(states, float)
@@ -408,7 +540,9 @@ def accepted(
     need = centre_uncertainty(sc)
     for i in priority(len(states), step):
         prop, own = proposals[i], int(sides[i])
-        base = backup_control(own, sc, states[i], committed[i])
+        base = backup_control(
+            own, sc, states[i], committed[i], *_loiter_memory(autopilot, programs, i)
+        )
         outcome = (base, own, 0.0, prop.reason)
         if not prop.backup:
             partners = [j for j in range(len(states)) if j != i and pairs[i, j]]

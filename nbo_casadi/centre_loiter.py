@@ -21,14 +21,16 @@ window ends with the centre within m b T of c*; within one the centre is within 
 rho of its centre and every straight step within rho + b T.
 
 The commit. From any flown bank the UAV first rolls to phi_b through the lag, the command
-clipped to phi_max, until its flown bank is within the lag's carried error of phi_b
-(:func:`roll_in`); the disk's centre is the gust-free roll-in's last centre.
+clipped to phi_max, until its flown bank is within the roll-in tolerance of phi_b
+(:func:`roll_in`): the least carried bank error over the speeds, so every window starts
+with a bank error the checks cover. The disk's centre is the gust-free roll-in's last
+centre.
 
 :func:`disk_radius` checks a loiter bank and window at one speed over start offsets in 16
 directions and 4 sizes, the carried bank error either way and both full banks at commit,
 and returns the radius of the disk that holds the whole flight; :func:`window_loiter` picks,
-for a scenario's limits, the loiter bank and window with the smallest disk at the middle
-speed that pass at every sampled speed. The speed is held (no speed lag).
+for a scenario's limits, the steepest loiter bank of BANKS_DEG and then the shortest window
+of WINDOWS that pass at every sampled speed. The speed is held (no speed lag).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ BANKS_DEG = (10.0, 15.0, 20.0, 25.0, 30.0, 35.0)  # loiter banks tried
 WINDOWS = (4, 6, 8, 10, 12, 16)  # window lengths tried
 SOLVE_TOL = 1e-9  # m: how close a window's gust-free centre must end to c*
 MAX_ROLL_IN = 40  # steps of roll-in tried before a commit is given up
+ROLL_TOL = 1e-3  # rad: the roll-in ends with the flown bank this close to phi_b
 NEWTON_STEPS = 30
 
 
@@ -106,14 +109,15 @@ def solve(V, phi_b, m, T, g, tau, phi_f0, z0):
     largest residual [m]."""
     x = np.zeros((len(z0), 2))
     h = 1e-6
-    for _ in range(NEWTON_STEPS):
+    for step in range(NEWTON_STEPS):
         D, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1])
         r = z0 + D[-1]
         if np.max(np.linalg.norm(r, axis=1)) < SOLVE_TOL:
             break
-        Da, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0] + h, x[:, 1])
-        Db, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1] + h)
-        J = np.stack([(Da[-1] - D[-1]) / h, (Db[-1] - D[-1]) / h], -1)
+        if step % 4 == 0:  # the Jacobian, renewed every fourth step (the map is near-linear)
+            Da, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0] + h, x[:, 1])
+            Db, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1] + h)
+            J = np.stack([(Da[-1] - D[-1]) / h, (Db[-1] - D[-1]) / h], -1)
         x = x - np.linalg.solve(J, r[..., None])[..., 0]
     D, _, _ = window(V, phi_b, m, T, g, tau, phi_f0, x[:, 0], x[:, 1])
     return x, float(np.max(np.linalg.norm(z0 + D[-1], axis=1)))
@@ -165,24 +169,35 @@ def roll_in(state, bank, phi_b, T, g, tau, phi_max, carried, b=0.0):
     return None
 
 
-def disk_radius(V, phi_b, m, T, g, tau, b, phi_max):
-    """(the disk radius [m] that holds the loiter's whole flight at speed V, the lag's
-    carried bank error [rad]), or None (module docstring)."""
-    carried = 0.0
-    for _ in range(20):  # the carried bank error at a window's start: a bound it keeps
+def carried_error(V, phi_b, m, T, g, tau, b, phi_max):
+    """(the largest centre excursion of a window [m], the lag's carried bank error [rad]: a
+    start error up to it leaves one no larger at the window's end, at least ROLL_TOL), or
+    None (module docstring)."""
+    carried = ROLL_TOL
+    for _ in range(20):
         out = check_windows(V, phi_b, m, T, g, tau, b, phi_max, carried)
         if out is None:
             return None
         worst, end_error = out
         if end_error <= carried:
-            break
+            return worst, carried
         carried = 1.1 * end_error + 1e-6
-    else:
+    return None
+
+
+def disk_radius(V, phi_b, m, T, g, tau, b, phi_max, roll_tol=None):
+    """(the disk radius [m] that holds the loiter's whole flight at speed V, the lag's
+    carried bank error [rad]), or None (module docstring). ``roll_tol``: the bank error at
+    which the roll-in ends (default: the carried error at V; it must not exceed it)."""
+    out = carried_error(V, phi_b, m, T, g, tau, b, phi_max)
+    if out is None:
         return None
-    carried = max(carried, 1e-3)
-    radius = polygon_radius(V, T, g * T * math.tan(phi_b) / V) + worst + b * T
+    worst, carried = out
+    roll_tol = carried if roll_tol is None else min(roll_tol, carried)
+    rho = polygon_radius(V, T, g * T * math.tan(phi_b) / V)
+    radius = rho + worst + b * T
     for bank in (-phi_max, phi_max):
-        r = roll_in([0.0, 0.0, V, 0.0], bank, phi_b, T, g, tau, phi_max, carried, b)
+        r = roll_in([0.0, 0.0, V, 0.0], bank, phi_b, T, g, tau, phi_max, roll_tol, b)
         if r is None:
             return None
         K, _, far = r
@@ -190,36 +205,38 @@ def disk_radius(V, phi_b, m, T, g, tau, b, phi_max):
             first = check_windows(V, phi_b, K, T, g, tau, b, phi_max, carried)
             if first is None:
                 return None
-            radius = max(
-                radius, polygon_radius(V, T, g * T * math.tan(phi_b) / V) + first[0] + b * T
-            )
+            radius = max(radius, rho + first[0] + b * T)
         radius = max(radius, far + b * T)
     return radius, carried
 
 
 @functools.lru_cache(maxsize=32)
 def _window_loiter(T, g, phi_max, v_min, v_max, tau, b):
-    speeds = np.linspace(v_min, v_max, SPEED_SAMPLES)
-    mid = SPEED_SAMPLES // 2
-    best = None
-    for phi_deg in BANKS_DEG:
+    speeds = [float(V) for V in np.linspace(v_min, v_max, SPEED_SAMPLES)]
+    order = [len(speeds) - 1, 0, *range(1, len(speeds) - 1)]  # the ends fail first
+    for phi_deg in sorted(BANKS_DEG, reverse=True):  # the steepest bank, the shortest window
         phi_b = math.radians(phi_deg)
         if phi_b >= phi_max:
             continue
         for m in WINDOWS:
-            out = [disk_radius(float(V), phi_b, m, T, g, tau, b, phi_max) for V in speeds]
-            if any(o is None for o in out):
-                continue
-            radii = tuple(o[0] for o in out)
-            if best is None or radii[mid] < best[2][mid]:
-                best = (phi_b, m, radii, max(o[1] for o in out), tuple(float(V) for V in speeds))
-    return best
+            carried = {}
+            for i in order:
+                out = carried_error(speeds[i], phi_b, m, T, g, tau, b, phi_max)
+                if out is None:
+                    break
+                carried[i] = out[1]
+            else:
+                roll_tol = min(carried.values())  # one roll-in end for every speed
+                radii = [disk_radius(V, phi_b, m, T, g, tau, b, phi_max, roll_tol) for V in speeds]
+                if all(r is not None for r in radii):
+                    return phi_b, m, tuple(r[0] for r in radii), roll_tol, tuple(speeds)
+    return None
 
 
 def window_loiter(scenario):
-    """(phi_b, m, radius per sampled speed, carried bank error, the speeds) of the scenario's
-    windowed loiter (module docstring). Raises :class:`~nbo_casadi.loiter.LoiterError` when
-    no bank and window of those tried pass."""
+    """(phi_b, m, radius per sampled speed, the roll-in's end bank error, the speeds) of the
+    scenario's windowed loiter (module docstring). Raises
+    :class:`~nbo_casadi.loiter.LoiterError` when no bank and window of those tried pass."""
     sc = scenario
     out = _window_loiter(
         sc.T, sc.g, sc.phi_max, sc.v_min, sc.v_max, sc.bank_time_constant, sc.gust_bound

@@ -71,6 +71,9 @@ class AgentView:
     # broadcast plan (BroadcastPlan, made at step - 1), None for a UAV that has none (the
     # start, or its solve failed)
     plans: tuple | None = None
+    # under a gust bound with a bank lag: every UAV's windowed-loiter program (the free
+    # safety broadcast, nbo_casadi.backup.window_command)
+    backup_programs: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,7 @@ def decide(
             None if result.success else "no solve succeeded",
             view.backup_disks,
             view.autopilot,
+            view.backup_programs,
         )
         out.control, out.side, out.backup = proposal.control, proposal.side, proposal.reason
         out.blend = 0.0 if proposal.backup else 1.0

@@ -875,10 +875,11 @@ def parse_scenario(
         raw=raw,
     )
     if scenario.min_separation > 0 and scenario.gust_bound > 0 and scenario.robust_separation:
-        from .loiter import LoiterError, loiter_bank
+        from .backup import backup_bank
+        from .loiter import LoiterError
 
         try:
-            loiter_bank(scenario)
+            backup_bank(scenario)  # the gust loiter's bank, or the windowed loiter's with a lag
         except LoiterError as exc:
             _fail(source, "wind.gust_bound", f"is {scenario.gust_bound:g} m/s, but {exc}")
     return scenario

@@ -109,6 +109,9 @@ class World:
     # planner.coordination shared or planner.neighbours K > 0: every agent's last broadcast
     # plan (policies.BroadcastPlan, None where it has none); None in the joint mode
     plans: list | None = None
+    # under a gust bound with a bank lag: each UAV's windowed-loiter program (the rest of its
+    # window, backup.window_command; None: not loitering), the free broadcast beside its side
+    backup_programs: list | None = None
 
 
 def prior_covariance(scenario: Scenario) -> np.ndarray:
@@ -193,6 +196,7 @@ def agent_view(agent: Agent, step: int, world: World, history: int) -> AgentView
         None if world.backup_disks is None else list(world.backup_disks),
         autopilot(world),
         None if world.plans is None else tuple(world.plans),
+        None if world.backup_programs is None else tuple(world.backup_programs),
     )
 
 
@@ -424,6 +428,8 @@ def start(
         world.backup_sides = backup.initial_sides(world.uav_states, s)
         if backup.robust(s) or backup.lagged(s):  # committed disks, kept while in backup
             world.backup_disks = backup.disks_of(world.uav_states, world.backup_sides, s)
+        if backup.windowed(s):
+            world.backup_programs = [None] * s.n_uavs
     if s.gust_std > 0:  # drawn only then: without gusts the run's draws are as before
         world.gusts = wind.gust_start(s.n_uavs, s.gust_std, rng)
     if s.bank_time_constant > 0 or s.speed_time_constant > 0:  # wings level, holding V0
@@ -605,6 +611,17 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     messages, log the step, move the world."""
     settle(state, decisions)
     s, world, agents, k = state.scenario, state.world, state.agents, state.step
+    programs = None
+    if world.backup_programs is not None:  # from the step's states, before they fly
+        programs = backup.next_programs(
+            decisions,
+            protocol_states(s, world.uav_states, k),
+            world.backup_sides,
+            s,
+            world.backup_disks,
+            autopilot(world),
+            world.backup_programs,
+        )
     positions = world.uav_states[:, 0:2].copy()
     means = np.array([a.tracker.means for a in agents])  # (A, M, 4) every agent's estimates
     messages, budgets = [], []
@@ -706,6 +723,8 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
                 for i, (disk, d) in enumerate(zip(world.backup_disks, decisions, strict=True))
             ]
             record["backup_disks"] = [[*np.ravel(c).tolist(), r] for c, r in world.backup_disks]
+        if programs is not None:
+            world.backup_programs = programs
     if world.plans is not None:  # broadcast beside the proposals, read at the next step
         world.plans = [d.broadcast for d in decisions]
     state.log.append(record)
@@ -752,6 +771,7 @@ def settle(state: RunState, decisions: list[Decision]) -> None:
             state.step,
             world.backup_disks,
             autopilot(world),
+            world.backup_programs,
         )
         d.control, d.side, d.blend, d.backup = control, side, t, why
 

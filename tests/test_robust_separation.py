@@ -129,6 +129,39 @@ def test_under_the_adversary_the_robust_margins_keep_s_and_the_calm_ones_do_not(
     assert _least_distance(list(calm.steps)) < S
 
 
+def _lagged_head_on(two_uav, robust: bool, tau: float = 1.0, b: float = 1.0):
+    sc = _head_on(two_uav, robust, b)
+    return replace(sc, **{"uav.bank_time_constant": tau})
+
+
+@pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
+def test_through_a_bank_lag_under_the_adversary_the_windowed_loiter_keeps_s(two_uav, policy):
+    """Head-on, every step each UAV pushed at b = 1 m/s toward the other, the bank flown
+    through a 1 s lag: the windowed centre loiter's protocol keeps s (recomputed from the
+    logged states) and every UAV stays in its committed disk; the calm-air margins in the
+    same world do not keep s."""
+    sc = _lagged_head_on(two_uav, True)
+    assert backup.windowed(sc) and backup.outside_guarantee(sc) is None
+    result = run(sc, policy=policy)
+    steps = list(result.steps)
+    assert result.metrics["separation_violations"] == 0
+    assert _least_distance(steps) >= S
+    assert result.metrics["backup_decisions"] > 0  # the loiter was flown
+    for before, after in zip(steps, steps[1:], strict=False):
+        for (cx, cy, r), p in zip(before["backup_disks"], after["uavs"], strict=True):
+            assert math.hypot(p[0] - cx, p[1] - cy) <= r
+    calm = run(_lagged_head_on(two_uav, False), policy=policy)
+    assert _least_distance(list(calm.steps)) < S
+
+
+def test_a_bound_the_windowed_loiter_cannot_reject_is_refused_naming_the_key(two_uav):
+    with pytest.raises(ScenarioError, match="'wind.gust_bound'.*windowed loiter"):
+        replace(
+            two_uav,
+            **{"uav.min_separation": S, "uav.bank_time_constant": 0.4, "wind.gust_bound": 6.0},
+        )
+
+
 DISTURBED_SLICE = 12  # the stress set's first scenes: each kind three times, N = 2..4
 WORLDS = {  # each scene's world, in turn: the adversary, wind with it, and the lags
     0: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0},
@@ -281,11 +314,20 @@ def test_the_stress_set_spreads_a_start_its_world_does_not_certify_until_it_does
         ({"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0}, True),
         ({"wind.gust_std": 1.0}, False),
         ({"wind.gust_std": 1.0, "wind.gust_bound": 3.0}, False),
-        (
+        (  # a bank lag under a gust bound: the windowed centre loiter's world
             {
                 "wind.gust_model": "toward-nearest",
                 "wind.gust_bound": 1.0,
                 "uav.bank_time_constant": 0.5,
+            },
+            True,
+        ),
+        (  # a speed lag under a gust bound: the windowed loiter holds a settled speed
+            {
+                "wind.gust_model": "toward-nearest",
+                "wind.gust_bound": 1.0,
+                "uav.bank_time_constant": 0.5,
+                "uav.speed_time_constant": 0.5,
             },
             False,
         ),

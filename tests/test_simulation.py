@@ -46,8 +46,9 @@ def test_plan_unchanged_when_other_agents_tracks_are_garbage(tiny):
 
 
 # what a planner may read (docs/model.md, 8): its own tracks and memory, the UAV states and
-# history, the free safety broadcast (sides, disks, autopilot), its own beta, and with
-# planner.coordination shared the others' broadcast plans; nothing of another agent's tracker
+# history, the free safety broadcast (sides, disks, autopilot, loiter programs), its own
+# beta, and with planner.coordination shared the others' broadcast plans; nothing of another
+# agent's tracker
 VIEW_FIELDS = {
     "agent",
     "step",
@@ -62,6 +63,7 @@ VIEW_FIELDS = {
     "backup_disks",
     "autopilot",
     "plans",
+    "backup_programs",
 }
 
 

@@ -33,6 +33,9 @@ given, and the first n scenes draw alike whatever ``--scenes``:
 - ``adversarial``: ``wind.gust_model: toward-nearest`` at ``wind.gust_bound`` b
   (``--gust-bound``, default 1 m/s): every step each UAV is pushed at b toward its nearest
   other UAV. Nothing is drawn;
+- ``lagged-adversarial``: the adversary as above through a bank lag ``uav.bank_time_constant``
+  uniform in 0-2 s (no speed lag): the windowed centre loiter's world
+  (``nbo_casadi.centre_loiter``);
 - ``flown``: every UAV flown on JSBSim (``world.dynamics: jsbsim``, the Aerosonde under its
   autopilot, calm air) while the planners keep the kinematic model. The Aerosonde cannot fly
   the model's 10 m/s: the scene flies the speed band of ``scenarios/two_uav_flight.yaml``
@@ -71,7 +74,8 @@ Gauss-Markov gusts (``gusts``, ``mixed``) its 95 % Clopper-Pearson interval (exa
 one run are not (one scene, one gust history), so read it as a lower bound on the
 uncertainty. Last, per family, the scene kinds the violations come from. The exit code is 1
 when a recoverable start came closer than s in a world where the separation is guaranteed
-(``calm``, ``wind``, and with the robust margins ``lags`` and ``adversarial``), else 0.
+(``calm``, ``wind``, and with the robust margins ``lags``, ``adversarial`` and
+``lagged-adversarial``), else 0.
 """
 
 from __future__ import annotations
@@ -111,11 +115,14 @@ CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
 ECTGS = ("none", "team", "own")
 KINDS = ("head_on", "overtake", "converge", "random")
-WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial", "flown")
+WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial", "flown", "lagged-adversarial")
 GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rate with its CI
 # the families the separation is guaranteed in, with the robust margins (--margins robust)
 # and with the calm ones
-GUARANTEED = {"robust": ("calm", "wind", "lags", "adversarial"), "nominal": ("calm", "wind")}
+GUARANTEED = {
+    "robust": ("calm", "wind", "lags", "adversarial", "lagged-adversarial"),
+    "nominal": ("calm", "wind"),
+}
 MARGINS = ("robust", "nominal")
 STARTS = ("recoverable", "drawn")
 BOUND_STEP = 0.5  # m/s: the Gaussian families' gust bounds are k sigma rounded up to this
@@ -264,6 +271,17 @@ def world_draws(
     if family == "adversarial":
         return [
             {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound), **nominal}
+            for _ in range(count)
+        ]
+    if family == "lagged-adversarial":  # the bound's worst case through a drawn bank lag
+        rng = np.random.default_rng([seed, WORLDS.index(family)])
+        return [
+            {
+                "wind.gust_model": "toward-nearest",
+                "wind.gust_bound": float(gust_bound),
+                "uav.bank_time_constant": round(float(rng.uniform(0.0, LAG_MAX)), 3),
+                **nominal,
+            }
             for _ in range(count)
         ]
     largest = largest_bound(_model())
