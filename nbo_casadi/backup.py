@@ -175,8 +175,9 @@ def window_command(side: int, scenario, state, disk, bank: float, program):
     """(the control, the program after it) of a UAV flying its windowed loiter about the
     committed ``disk``'s centre from ``state`` with flown ``bank``. ``program``: the rest
     of the window it is in (a tuple of bank commands, left-loiter frame, and how many it
-    has flown), or None. The roll-in's command until the flown bank is within the roll-in
-    tolerance of phi_b, then a window's commands, each solved from the state at its start."""
+    has flown), or None before its first window. The roll-in's command until the flown bank
+    is within the roll-in tolerance of phi_b, then windows back to back, each solved from
+    the state at its start."""
     sc = scenario
     phi_b, m, _, roll_tol, _ = centre_loiter.window_loiter(sc)
     tau = sc.bank_time_constant
@@ -184,7 +185,7 @@ def window_command(side: int, scenario, state, disk, bank: float, program):
         commands, j = program
         return np.array([0.0, side * commands[j]]), (commands, j + 1)
     s, b = _mirrored(state, side), side * float(bank)
-    if abs(b - phi_b) > roll_tol:
+    if program is None and abs(b - phi_b) > roll_tol:  # the roll-in, at the program's start
         phi = centre_loiter.roll_command(phi_b, b, sc.T, tau, sc.phi_max)
         return np.array([0.0, side * phi]), None
     theta = s[3]
