@@ -450,7 +450,7 @@ def propose(
     side on a tie), if that margin is >= b T (0 in calm air); else the backup.
     ``backup_reason`` set: the planner has no plan, propose the backup. ``autopilot``:
     every UAV's (flown bank, speed reference) where the lags are flown (``flies_lags``);
-    ``programs``: every UAV's windowed-loiter program (:func:`window_command`)."""
+    ``programs``: every UAV's windowed-loiter program (``window_command``)."""
     sc = scenario
     states = np.asarray(states, float)
     disks = disks_of(states, sides, sc, autopilot) if disks is None else disks
