@@ -111,90 +111,8 @@ def backup_disk(state, side, scenario):
     psi = theta + side * (math.pi / 2.0 - turn_per_step(V, scenario) / 2.0)
     centre = column(state[0] + rho * m.cos(psi), state[1] + rho * m.sin(psi))
     if windowed(scenario):  # the plans' rows: the loiter's circle and its widest room
-        return centre, rho + window_pad(scenario)
+        return centre, rho + centre_loiter.plan_pad(scenario)
     return centre, (rho + gust_margin(scenario) if robust(scenario) else rho)
-
-
-def window_pad(scenario) -> float:
-    """The windowed loiter's largest room beyond its circle over the sampled speeds [m]: what
-    the plans' rows add to the circle (the protocol holds each UAV to its own disk,
-    :func:`window_disk`)."""
-    phi_b, _, radii, _, speeds = centre_loiter.window_loiter(scenario)
-    sc = scenario
-    return max(
-        r - loiter.polygon_radius(V, sc.T, sc.g * sc.T * math.tan(phi_b) / V)
-        for V, r in zip(speeds, radii, strict=True)
-    )
-
-
-def _mirrored(state, side: int) -> np.ndarray:
-    """A right (side -1) loiter's state in the mirror image where it loiters left."""
-    s = np.array(state, float)
-    if side < 0:
-        s[1], s[3] = -s[1], -s[3]
-    return s
-
-
-def _mirror_point(point, side: int) -> np.ndarray:
-    """A point in (or back from) that mirror image."""
-    p = np.array(np.ravel(point), float)
-    if side < 0:
-        p[1] = -p[1]
-    return p
-
-
-def window_disk(state, side: int, scenario, bank: float):
-    """(c, r): the disk holding the whole windowed-loiter flight (:mod:`nbo_casadi.
-    centre_loiter`) of a UAV at ``state`` with flown ``bank``: centred on the gust-free
-    roll-in's last centre, its radius the loiter's at the speed (the larger of the two
-    sampled speeds around it) or the roll-in's farthest position plus b T, plus 1e-6 m."""
-    sc = scenario
-    phi_b, _, radii, roll_tol, speeds = centre_loiter.window_loiter(sc)
-    out = centre_loiter.roll_in(
-        _mirrored(state, side),
-        side * bank,
-        phi_b,
-        sc.T,
-        sc.g,
-        sc.bank_time_constant,
-        sc.phi_max,
-        roll_tol,
-        sc.gust_bound,
-    )
-    if out is None:
-        raise ValueError("the windowed loiter's roll-in did not reach its bank")
-    _, centre, far = out
-    V = float(state[2])
-    hi = min(int(np.searchsorted(speeds, V)), len(speeds) - 1)
-    lo = max(hi - 1, 0)
-    radius = max(radii[lo], radii[hi], far + sc.gust_bound * sc.T)
-    return column(*_mirror_point(centre, side)), radius + 1e-6
-
-
-def window_command(side: int, scenario, state, disk, bank: float, program):
-    """(the control, the program after it) of a UAV flying its windowed loiter about the
-    committed ``disk``'s centre from ``state`` with flown ``bank``. ``program``: the rest
-    of the window it is in (a tuple of bank commands, left-loiter frame, and how many it
-    has flown), or None before its first window. The roll-in's command until the flown bank
-    is within the roll-in tolerance of phi_b, then windows back to back, each solved from
-    the state at its start."""
-    sc = scenario
-    phi_b, m, _, roll_tol, _ = centre_loiter.window_loiter(sc)
-    tau = sc.bank_time_constant
-    if program is not None and program[1] < len(program[0]):
-        commands, j = program
-        return np.array([0.0, side * commands[j]]), (commands, j + 1)
-    s, b = _mirrored(state, side), side * float(bank)
-    if program is None and abs(b - phi_b) > roll_tol:  # the roll-in, at the program's start
-        phi = centre_loiter.roll_command(phi_b, b, sc.T, tau, sc.phi_max)
-        return np.array([0.0, side * phi]), None
-    theta = s[3]
-    rot = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
-    z0 = rot @ (centre_loiter.centre(s, phi_b, sc.T, sc.g) - _mirror_point(disk[0], side))
-    x, _ = centre_loiter.solve(s[2], phi_b, m, sc.T, sc.g, tau, b, z0[None])
-    _, phis, _ = centre_loiter.window(s[2], phi_b, m, sc.T, sc.g, tau, b, x[:, 0], x[:, 1])
-    commands = tuple(float(np.clip(p, -sc.phi_max, sc.phi_max)) for p in phis[:, 0])
-    return np.array([0.0, side * commands[0]]), (commands, 1)
 
 
 def disk_margin(disk_a, disk_b, s: float) -> float:
@@ -210,9 +128,10 @@ def backup_control(
     """The backup's control: hold the speed and bank fully to ``side``, (0, side phi_max);
     under a gust bound, the loiter's aim law about the committed ``disk`` from ``state``
     (:func:`nbo_casadi.loiter.aim_bank`), and with a bank lag too the windowed loiter's
-    command from the flown ``bank`` and the UAV's ``program`` (:func:`window_command`)."""
+    command from the flown ``bank`` and the UAV's ``program``
+    (:func:`nbo_casadi.centre_loiter.loiter_command`)."""
     if windowed(scenario):
-        return window_command(side, scenario, state, disk, bank, program)[0]
+        return centre_loiter.loiter_command(side, scenario, state, disk, bank, program)[0]
     if not robust(scenario):
         return np.array([0.0, side * scenario.phi_max])
     (centre, radius) = disk
@@ -304,7 +223,8 @@ def protocol_disk(state, side: int, scenario, autopilot=None, i: int = 0):
     with its flown bank and speed reference (``autopilot``, (banks, speed refs)) when the
     lags are flown, else :func:`backup_disk`."""
     if windowed(scenario):
-        return window_disk(state, side, scenario, 0.0 if autopilot is None else autopilot[0][i])
+        bank = 0.0 if autopilot is None else autopilot[0][i]
+        return centre_loiter.loiter_disk(state, side, scenario, bank)
     if autopilot is None or not lagged(scenario):
         return backup_disk(state, side, scenario)
     return flown_backup_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
@@ -450,7 +370,7 @@ def propose(
     side on a tie), if that margin is >= b T (0 in calm air); else the backup.
     ``backup_reason`` set: the planner has no plan, propose the backup. ``autopilot``:
     every UAV's (flown bank, speed reference) where the lags are flown (``flies_lags``);
-    ``programs``: every UAV's windowed-loiter program (``window_command``)."""
+    ``programs``: every UAV's windowed-loiter program (``centre_loiter.loiter_command``)."""
     sc = scenario
     states = np.asarray(states, float)
     disks = disks_of(states, sides, sc, autopilot) if disks is None else disks
@@ -498,7 +418,11 @@ def next_programs(decisions, states, sides, scenario, disks, autopilot, programs
             out.append(None)
             continue
         bank, program = _loiter_memory(autopilot, programs, i)
-        out.append(window_command(int(sides[i]), scenario, states[i], disks[i], bank, program)[1])
+        out.append(
+            centre_loiter.loiter_command(
+                int(sides[i]), scenario, states[i], disks[i], bank, program
+            )[1]
+        )
     return out
 
 

@@ -30,7 +30,9 @@ centre.
 directions and 4 sizes, the carried bank error either way and both full banks at commit,
 and returns the radius of the disk that holds the whole flight; :func:`window_loiter` picks,
 for a scenario's limits, the steepest loiter bank of BANKS_DEG and then the shortest window
-of WINDOWS that pass at every sampled speed. The speed is held (no speed lag).
+of WINDOWS that pass at every sampled speed. The speed is held (no speed lag). The
+protocol's backup (:mod:`nbo_casadi.backup`) flies it by :func:`loiter_command` and holds
+each UAV to :func:`loiter_disk`.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ import math
 
 import numpy as np
 
+from .backend import column
 from .kinematics import lag_coefficient, lagged_bank, uav_step
 from .loiter import LoiterError, polygon_radius
 
@@ -249,3 +252,86 @@ def window_loiter(scenario):
             f"T = {sc.T:g} s (docs/model.md, 11)"
         )
     return out
+
+
+# ----- the backup of the separation protocol (nbo_casadi.backup) ----------------------------
+def plan_pad(scenario) -> float:
+    """The windowed loiter's largest room beyond its circle over the sampled speeds [m]: what
+    the plans' rows add to the circle (the protocol holds each UAV to its own disk,
+    :func:`loiter_disk`)."""
+    phi_b, _, radii, _, speeds = window_loiter(scenario)
+    sc = scenario
+    return max(
+        r - polygon_radius(V, sc.T, sc.g * sc.T * math.tan(phi_b) / V)
+        for V, r in zip(speeds, radii, strict=True)
+    )
+
+
+def _mirrored(state, side: int) -> np.ndarray:
+    """A right (side -1) loiter's state in the mirror image where it loiters left."""
+    s = np.array(state, float)
+    if side < 0:
+        s[1], s[3] = -s[1], -s[3]
+    return s
+
+
+def _mirror_point(point, side: int) -> np.ndarray:
+    """A point in (or back from) that mirror image."""
+    p = np.array(np.ravel(point), float)
+    if side < 0:
+        p[1] = -p[1]
+    return p
+
+
+def loiter_disk(state, side: int, scenario, bank: float):
+    """(c, r): the disk holding the whole windowed-loiter flight of a UAV at ``state``
+    (p, q, V, theta) loitering to ``side`` with flown ``bank``: centred on the gust-free
+    roll-in's last centre, its radius the loiter's at the speed (the larger of the two
+    sampled speeds around it) or the roll-in's farthest position plus b T, plus 1e-6 m."""
+    sc = scenario
+    phi_b, _, radii, roll_tol, speeds = window_loiter(sc)
+    out = roll_in(
+        _mirrored(state, side),
+        side * bank,
+        phi_b,
+        sc.T,
+        sc.g,
+        sc.bank_time_constant,
+        sc.phi_max,
+        roll_tol,
+        sc.gust_bound,
+    )
+    if out is None:
+        raise ValueError("the windowed loiter's roll-in did not reach its bank")
+    _, c, far = out
+    V = float(state[2])
+    hi = min(int(np.searchsorted(speeds, V)), len(speeds) - 1)
+    lo = max(hi - 1, 0)
+    radius = max(radii[lo], radii[hi], far + sc.gust_bound * sc.T)
+    return column(*_mirror_point(c, side)), radius + 1e-6
+
+
+def loiter_command(side: int, scenario, state, disk, bank: float, program):
+    """(the control, the program after it) of a UAV flying its windowed loiter about the
+    committed ``disk``'s centre from ``state`` with flown ``bank``. ``program``: the rest
+    of the window it is in (a tuple of bank commands, left-loiter frame, and how many it
+    has flown), or None before its first window. The roll-in's command until the flown bank
+    is within the roll-in tolerance of phi_b, then windows back to back, each solved from
+    the state at its start."""
+    sc = scenario
+    phi_b, m, _, roll_tol, _ = window_loiter(sc)
+    tau = sc.bank_time_constant
+    if program is not None and program[1] < len(program[0]):
+        commands, j = program
+        return np.array([0.0, side * commands[j]]), (commands, j + 1)
+    s, b = _mirrored(state, side), side * float(bank)
+    if program is None and abs(b - phi_b) > roll_tol:  # the roll-in, at the program's start
+        phi = roll_command(phi_b, b, sc.T, tau, sc.phi_max)
+        return np.array([0.0, side * phi]), None
+    theta = s[3]
+    rot = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
+    z0 = rot @ (centre(s, phi_b, sc.T, sc.g) - _mirror_point(disk[0], side))
+    x, _ = solve(s[2], phi_b, m, sc.T, sc.g, tau, b, z0[None])
+    _, phis, _ = window(s[2], phi_b, m, sc.T, sc.g, tau, b, x[:, 0], x[:, 1])
+    commands = tuple(float(np.clip(p, -sc.phi_max, sc.phi_max)) for p in phis[:, 0])
+    return np.array([0.0, side * commands[0]]), (commands, 1)

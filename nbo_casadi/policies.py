@@ -72,7 +72,7 @@ class AgentView:
     # start, or its solve failed)
     plans: tuple | None = None
     # under a gust bound with a bank lag: every UAV's windowed-loiter program (the free
-    # safety broadcast, nbo_casadi.backup.window_command)
+    # safety broadcast, nbo_casadi.centre_loiter.loiter_command)
     backup_programs: tuple | None = None
 
 

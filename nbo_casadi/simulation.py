@@ -110,7 +110,7 @@ class World:
     # plan (policies.BroadcastPlan, None where it has none); None in the joint mode
     plans: list | None = None
     # under a gust bound with a bank lag: each UAV's windowed-loiter program (the rest of its
-    # window, backup.window_command; None: not loitering), the free broadcast beside its side
+    # window, centre_loiter.loiter_command; None: not loitering), the free broadcast beside its side
     backup_programs: list | None = None
 
 
