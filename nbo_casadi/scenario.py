@@ -827,16 +827,6 @@ def parse_scenario(
             "plans K UAVs jointly: it needs planner.coordination joint, got "
             f"{resolved['planner.coordination']}",
         )
-    broadcasts = resolved["planner.coordination"] == "shared" or resolved["planner.neighbours"]
-    if resolved["planner.plan_rounds"] != "one" and not (
-        broadcasts and resolved["policy"] == "nbo"
-    ):
-        _fail(
-            source,
-            "planner.plan_rounds",
-            f"{resolved['planner.plan_rounds']} plans against broadcast plans: it needs the nbo "
-            "policy with planner.coordination shared or planner.neighbours K > 0",
-        )
     if resolved["solver.acceptable_tol"] < resolved["solver.tol"]:
         _fail(source, "solver.acceptable_tol", "must be >= solver.tol")
     if resolved["planner.budget_beta_max"] < resolved["planner.budget_beta_min"]:
@@ -874,6 +864,15 @@ def parse_scenario(
         source=source,
         raw=raw,
     )
+    if scenario.plan_rounds != "one" and not (
+        scenario.broadcasts_plans and scenario.policy == "nbo"
+    ):
+        _fail(
+            source,
+            "planner.plan_rounds",
+            f"{scenario.plan_rounds} plans against broadcast plans: it needs the nbo policy "
+            "with planner.coordination shared or planner.neighbours K > 0",
+        )
     if scenario.min_separation > 0 and scenario.gust_bound > 0 and scenario.robust_separation:
         from .backup import backup_bank
         from .loiter import LoiterError
