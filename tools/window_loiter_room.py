@@ -1,7 +1,8 @@
 """A loiter for gusts and a bank lag together, checked to a number (docs/model.md, 11, "Why
 lags and gusts together are not covered yet"): the windowed centre loiter of
-nbo_casadi/centre_loiter.py, for each bank lag and gust bound the loiter bank and window
-with the smallest disk at 20 m/s, and its disk radius at 10, 20 and 30 m/s.
+nbo_casadi/centre_loiter.py, for each bank lag and gust bound the loiter bank and window the
+protocol picks (``centre_loiter.window_loiter``: the steepest bank, then the shortest
+window, that pass at every sampled speed), and its disk radius at 10, 20 and 30 m/s.
 
     python tools/window_loiter_room.py                        # tau 0-2 s x b 0.5-6 m/s
     python tools/window_loiter_room.py --taus 0.4 --bounds 1 6
@@ -44,32 +45,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from nbo_casadi.centre_loiter import BANKS_DEG, WINDOWS, disk_radius  # noqa: E402
+from nbo_casadi.centre_loiter import _window_loiter  # noqa: E402
 
 PHI_MAX = math.radians(45.0)
-T, G = 1.0, 9.81
-SPEEDS = (10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 22.0, 24.0, 26.0, 28.0, 30.0)
-
-
-def disk(V, phi_b, m, tau, b):
-    """The loiter's disk radius at speed V [m], or None (the shipped limits)."""
-    out = disk_radius(V, phi_b, m, T, G, tau, b, PHI_MAX)
-    return None if out is None else out[0]
+T, G, V_MIN, V_MAX = 1.0, 9.81, 10.0, 30.0  # the shipped UAVs
 
 
 def best(tau: float, b: float):
-    """(phi_b [deg], m, disk radius at 10, 20, 30 m/s) of the passing loiter with the
-    smallest disk at 20 m/s, or None."""
-    found = None
-    for phi_deg in BANKS_DEG:
-        for m in WINDOWS:
-            radii = [disk(V, math.radians(phi_deg), m, tau, b) for V in SPEEDS]
-            if any(r is None for r in radii):
-                continue
-            at = dict(zip(SPEEDS, radii, strict=True))
-            if found is None or at[20.0] < found[2][1]:
-                found = (phi_deg, m, (at[10.0], at[20.0], at[30.0]))
-    return found
+    """(phi_b [deg], m, disk radius at 10, 20, 30 m/s) of the protocol's loiter, or None."""
+    out = _window_loiter(T, G, PHI_MAX, V_MIN, V_MAX, tau, b)
+    if out is None:
+        return None
+    phi_b, m, radii, _, speeds = out
+    at = dict(zip(speeds, radii, strict=True))
+    return math.degrees(phi_b), m, (at[10.0], at[20.0], at[30.0])
 
 
 def main(argv=None) -> int:
@@ -87,7 +76,7 @@ def main(argv=None) -> int:
             else:
                 phi, m, r = out
                 radii = " / ".join(f"{x:.0f}" for x in r)
-                print(f"| {tau:g} | {b:g} | {phi:g} deg | {m} | {radii} |")
+                print(f"| {tau:g} | {b:g} | {phi:.0f} deg | {m} | {radii} |")
     return 0
 
 
