@@ -70,9 +70,9 @@ def robust(scenario) -> bool:
 
 def windowed(scenario) -> bool:
     """Whether the backup is the windowed centre loiter of :mod:`nbo_casadi.centre_loiter`:
-    a gust bound with a bank lag (and no speed lag), with ``planner.robust_separation``."""
-    return (
-        robust(scenario) and scenario.bank_time_constant > 0 and scenario.speed_time_constant == 0
+    a gust bound with a bank or speed lag, with ``planner.robust_separation``."""
+    return robust(scenario) and (
+        scenario.bank_time_constant > 0 or scenario.speed_time_constant > 0
     )
 
 
@@ -123,15 +123,23 @@ def disk_margin(disk_a, disk_b, s: float) -> float:
 
 
 def backup_control(
-    side: int, scenario, state=None, disk=None, bank: float = 0.0, program=None
+    side: int,
+    scenario,
+    state=None,
+    disk=None,
+    bank: float = 0.0,
+    program=None,
+    speed_ref: float | None = None,
 ) -> np.ndarray:
     """The backup's control: hold the speed and bank fully to ``side``, (0, side phi_max);
     under a gust bound, the loiter's aim law about the committed ``disk`` from ``state``
     (:func:`nbo_casadi.loiter.aim_bank`), and with a bank lag too the windowed loiter's
-    command from the flown ``bank`` and the UAV's ``program``
+    command from the flown ``bank``, the UAV's ``program`` and its ``speed_ref``
     (:func:`nbo_casadi.centre_loiter.loiter_command`)."""
     if windowed(scenario):
-        return centre_loiter.loiter_command(side, scenario, state, disk, bank, program)[0]
+        return centre_loiter.loiter_command(side, scenario, state, disk, bank, program, speed_ref)[
+            0
+        ]
     if not robust(scenario):
         return np.array([0.0, side * scenario.phi_max])
     (centre, radius) = disk
@@ -223,8 +231,9 @@ def protocol_disk(state, side: int, scenario, autopilot=None, i: int = 0):
     with its flown bank and speed reference (``autopilot``, (banks, speed refs)) when the
     lags are flown, else :func:`backup_disk`."""
     if windowed(scenario):
-        bank = 0.0 if autopilot is None else autopilot[0][i]
-        return centre_loiter.loiter_disk(state, side, scenario, bank)
+        if autopilot is None:
+            return centre_loiter.loiter_disk(state, side, scenario, 0.0)
+        return centre_loiter.loiter_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
     if autopilot is None or not lagged(scenario):
         return backup_disk(state, side, scenario)
     return flown_backup_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
@@ -255,9 +264,9 @@ def disks_of(states: np.ndarray, sides, scenario, autopilot=None) -> list:
 def outside_guarantee(scenario) -> str | None:
     """Why the world flies outside what the separation is proved for (docs/model.md, 11),
     or None inside it: the exact model, a uniform mean wind, the known lags (with the
-    lag-aware protocol), and gusts of at most ``wind.gust_bound`` (with its robust margins)
-    without lags. A world flown on a flight-dynamics model (world.dynamics: jsbsim) is
-    outside it: its step is not the kinematic one."""
+    lag-aware protocol), and gusts of at most ``wind.gust_bound`` (with its robust margins),
+    with the known lags too (the windowed loiter). A world flown on a flight-dynamics model
+    (world.dynamics: jsbsim) is outside it: its step is not the kinematic one."""
     sc = scenario
     if sc.min_separation <= 0 or sc.n_uavs < 2:
         return None
@@ -270,11 +279,6 @@ def outside_guarantee(scenario) -> str | None:
     gusts = sc.gust_std > 0 or (sc.gust_model == "toward-nearest" and sc.gust_bound > 0)
     if not sc.robust_separation and (lags or gusts):
         return "the calm-air margins (planner.robust_separation: false) in a disturbed world"
-    if lags and sc.gust_bound > 0 and not windowed(sc):
-        return (
-            "a speed lag with a gust bound: the windowed loiter holds a settled speed "
-            "(docs/model.md, 11)"
-        )
     if sc.gust_std > 0 and sc.gust_bound <= 0:
         return "Gaussian gusts (wind.gust_std) with no wind.gust_bound to keep the margins for"
     if sc.gust_std > 0 and sc.gust_model == "gauss-markov":
@@ -403,10 +407,13 @@ def propose(
     )
 
 
-def _loiter_memory(autopilot, programs, i: int) -> tuple[float, object]:
-    """(flown bank, windowed-loiter program) of UAV ``i``, (0, None) where there are none."""
-    bank = 0.0 if autopilot is None else float(autopilot[0][i])
-    return bank, None if programs is None else programs[i]
+def _loiter_memory(autopilot, programs, i: int) -> tuple:
+    """(flown bank, windowed-loiter program, speed reference) of UAV ``i``; (0, None, None)
+    where there are none."""
+    program = None if programs is None else programs[i]
+    if autopilot is None:
+        return 0.0, program, None
+    return float(autopilot[0][i]), program, float(autopilot[1][i])
 
 
 def next_programs(decisions, states, sides, scenario, disks, autopilot, programs) -> list:
@@ -417,11 +424,9 @@ def next_programs(decisions, states, sides, scenario, disks, autopilot, programs
         if d.blend != 0.0:
             out.append(None)
             continue
-        bank, program = _loiter_memory(autopilot, programs, i)
+        memory = _loiter_memory(autopilot, programs, i)
         out.append(
-            centre_loiter.loiter_command(
-                int(sides[i]), scenario, states[i], disks[i], bank, program
-            )[1]
+            centre_loiter.loiter_command(int(sides[i]), scenario, states[i], disks[i], *memory)[1]
         )
     return out
 

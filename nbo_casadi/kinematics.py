@@ -73,6 +73,16 @@ def lagged_bank(phi, bank, T: float, tau: float):
     return mean_bank, phi + (bank - phi) * a
 
 
+def lagged_speed(V, ref, f, T: float, tau: float, v_min: float, v_max: float):
+    """(the airspeed at the step's end, the autopilot's speed reference after it): the
+    reference moved by the commanded acceleration and clipped, the speed its first-order
+    response ``tau`` (module docstring). Works on numpy arrays."""
+    ref_next = np.clip(ref + f * T, v_min, v_max)
+    if np.ndim(ref_next) == 0:
+        ref_next = float(ref_next)
+    return ref_next + (V - ref_next) * lag_coefficient(T, tau), ref_next
+
+
 def flown_step(
     s,
     a,
@@ -95,8 +105,7 @@ def flown_step(
     nxt = uav_step(s, np.array([f, mean_bank]), sc.T, sc.g)
     if drift is not None:
         nxt[0:2] += np.asarray(drift, float) * sc.T
-    ref_next = float(np.clip(ref + f * sc.T, sc.v_min, sc.v_max))
-    nxt[2] = ref_next + (V - ref_next) * lag_coefficient(sc.T, sc.speed_time_constant)
+    nxt[2], ref_next = lagged_speed(V, ref, f, sc.T, sc.speed_time_constant, sc.v_min, sc.v_max)
     return nxt, next_bank, ref_next
 
 

@@ -129,18 +129,21 @@ def test_under_the_adversary_the_robust_margins_keep_s_and_the_calm_ones_do_not(
     assert _least_distance(list(calm.steps)) < S
 
 
-def _lagged_head_on(two_uav, robust: bool, tau: float = 1.0, b: float = 1.0):
+def _lagged_head_on(two_uav, robust: bool, tau: float = 1.0, b: float = 1.0, tau_v=0.0):
     sc = _head_on(two_uav, robust, b)
-    return replace(sc, **{"uav.bank_time_constant": tau})
+    return replace(sc, **{"uav.bank_time_constant": tau, "uav.speed_time_constant": tau_v})
 
 
-@pytest.mark.parametrize("policy", ["nbo", "greedy", "fixed", "centralized"])
-def test_through_a_bank_lag_under_the_adversary_the_windowed_loiter_keeps_s(two_uav, policy):
+@pytest.mark.parametrize(
+    ("policy", "tau_v"),
+    [("nbo", 0.0), ("greedy", 0.0), ("fixed", 0.0), ("centralized", 0.0), ("nbo", 1.0)],
+)
+def test_through_a_bank_lag_under_the_adversary_the_windowed_loiter_keeps_s(two_uav, policy, tau_v):
     """Head-on, every step each UAV pushed at b = 1 m/s toward the other, the bank flown
-    through a 1 s lag: the windowed centre loiter's protocol keeps s (recomputed from the
-    logged states) and every UAV stays in its committed disk; the calm-air margins in the
-    same world do not keep s."""
-    sc = _lagged_head_on(two_uav, True)
+    through a 1 s lag (and the speed through ``tau_v``): the windowed centre loiter's
+    protocol keeps s (recomputed from the logged states) and every UAV stays in its
+    committed disk; the calm-air margins in the same world do not keep s."""
+    sc = _lagged_head_on(two_uav, True, tau_v=tau_v)
     assert backup.windowed(sc) and backup.outside_guarantee(sc) is None
     result = run(sc, policy=policy)
     steps = list(result.steps)
@@ -150,7 +153,7 @@ def test_through_a_bank_lag_under_the_adversary_the_windowed_loiter_keeps_s(two_
     for before, after in zip(steps, steps[1:], strict=False):
         for (cx, cy, r), p in zip(before["backup_disks"], after["uavs"], strict=True):
             assert math.hypot(p[0] - cx, p[1] - cy) <= r
-    calm = run(_lagged_head_on(two_uav, False), policy=policy)
+    calm = run(_lagged_head_on(two_uav, False, tau_v=tau_v), policy=policy)
     assert _least_distance(list(calm.steps)) < S
 
 
@@ -325,14 +328,14 @@ def test_the_stress_set_spreads_a_start_its_world_does_not_certify_until_it_does
             },
             True,
         ),
-        (  # a speed lag under a gust bound: the windowed loiter holds a settled speed
+        (  # both lags under a gust bound: the windowed loiter settles its speed first
             {
                 "wind.gust_model": "toward-nearest",
                 "wind.gust_bound": 1.0,
                 "uav.bank_time_constant": 0.5,
                 "uav.speed_time_constant": 0.5,
             },
-            False,
+            True,
         ),
         ({"uav.bank_time_constant": 1.0, "planner.robust_separation": False}, False),
     ],

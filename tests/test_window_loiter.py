@@ -83,3 +83,55 @@ def test_flown_closed_loop_it_stays_in_its_disk(two_uav, kind):
     # every position (and so every straight step, within b T of its chord) in the disk
     assert farthest + B * T <= radius
     assert farthest > radius - 15.0  # and not loose: the flights come within 15 m of it
+
+
+TAU_V = 1.0  # s: the speed lag of the tests below
+
+
+def test_the_window_with_a_speed_lag_is_the_flown_step_flight(two_uav):
+    sc = replace(two_uav, **{"uav.bank_time_constant": TAU, "uav.speed_time_constant": TAU_V})
+    alpha, beta, phi_f0, ref = np.array([0.03]), np.array([-0.02]), PHI_B + 0.02, 23.0
+    speed = (ref, TAU_V, sc.v_min, sc.v_max, T)
+    D, phi, phi_f = cl.window(V, PHI_B, M, T, G, TAU, phi_f0, alpha, beta, speed)
+    s, bank = np.array([0.0, 0.0, V, 0.0]), phi_f0
+    start = _centre(s)
+    for j in range(M):
+        s, bank, r = flown_step(s, [0.0, phi[j, 0]], sc, None, bank, ref)
+        assert r == ref  # the backup holds its speed reference
+        turn = G * T * math.tan(PHI_B) / s[2]  # the centre of the polygon at the speed flown
+        rho, off = cl.polygon_radius(s[2], T, turn), math.pi / 2 - turn / 2
+        c = s[0:2] + rho * np.array([math.cos(s[3] + off), math.sin(s[3] + off)])
+        np.testing.assert_allclose(c - start, D[j + 1, 0], rtol=0, atol=1e-9)
+    assert s[2] == pytest.approx(ref + (V - ref) * math.exp(-M * T / TAU_V), abs=1e-9)
+
+
+@pytest.mark.parametrize("scale, inside", [(1.0, True), (3.0, False)])
+def test_with_both_lags_the_protocols_loiter_stays_in_its_disk(two_uav, scale, inside):
+    """Committed slow (12 m/s) with the autopilot's speed reference at 26 m/s and full
+    opposite bank: the roll-in waits for the speed to settle; then the windows. Gusts of
+    ``scale`` b pushing the centre outward: inside the disk at the bound, out of it at 3x."""
+    b = 1.0
+    sc = replace(
+        two_uav,
+        **{
+            "uav.bank_time_constant": TAU,
+            "uav.speed_time_constant": TAU_V,
+            "wind.gust_bound": b,
+            "planner.robust_separation": True,
+        },
+    )
+    s, bank, ref = np.array([0.0, 0.0, 12.0, 0.3]), -sc.phi_max, 26.0
+    (c, radius) = cl.loiter_disk(s, 1, sc, bank, ref)
+    c = np.ravel(c)
+    program, farthest = None, 0.0
+    for _ in range(200):
+        control, program = cl.loiter_command(1, sc, s, (c, radius), bank, program, ref)
+        phi_b = cl.window_loiter(sc)[0]
+        z = cl.centre(s, phi_b, T, G) - c
+        gust = scale * b * z / np.linalg.norm(z) if np.linalg.norm(z) > 0 else np.array([b, 0])
+        before = s[0:2]
+        s, bank, ref = flown_step(s, control, sc, gust, bank, ref)
+        assert ref == 26.0
+        farthest = max(farthest, np.linalg.norm(before - c), np.linalg.norm(s[0:2] - c))
+    assert abs(s[2] - ref) < 1e-6  # settled on its reference
+    assert bool(farthest + b * T <= radius) is inside

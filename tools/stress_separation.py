@@ -36,6 +36,8 @@ given, and the first n scenes draw alike whatever ``--scenes``:
 - ``lagged-adversarial``: the adversary as above through a bank lag ``uav.bank_time_constant``
   uniform in 0-2 s (no speed lag): the windowed centre loiter's world
   (``nbo_casadi.centre_loiter``);
+- ``lags-adversarial``: the same through both lags, ``uav.bank_time_constant`` and
+  ``uav.speed_time_constant`` each uniform in 0-2 s;
 - ``flown``: every UAV flown on JSBSim (``world.dynamics: jsbsim``, the Aerosonde under its
   autopilot, calm air) while the planners keep the kinematic model. The Aerosonde cannot fly
   the model's 10 m/s: the scene flies the speed band of ``scenarios/two_uav_flight.yaml``
@@ -48,13 +50,15 @@ Margins (``--margins``). ``robust`` (the default, as the product ships): the sep
 is kept for what is stated, the adversary's bound b, the lags (the protocol flies them),
 and for the Gaussian families a bound of ``--bound-sigmas`` k sigma (``wind.gust_bound``,
 default 3 sigma rounded up to 0.5 m/s, so that the scenes share a few NLPs, and at most
-the largest bound the shipped UAVs reject, 4.63 m/s), so the
-gusts beyond it are what is measured; with lags and gusts drawn together (``mixed``) the
-lags are outside the gust bound's guarantee. ``nominal``: the calm, lag-free backups and
-margins (``planner.robust_separation: false``) in the same worlds, what the exact model's
-protocol does off its model. Each disturbed row carries its family (``world``) and its drawn keys
-(``disturbance``); every row with a step closer than s is followed by the ``nbo-solve``
-command (run from the repository root) that flies it again, also in its row (``rerun``).
+the largest bound the shipped UAVs reject, 4.63 m/s), so the gusts beyond it are what is
+measured; with lags and gusts drawn together (``mixed``) the bound is the largest of it and
+the multiples of 0.5 m/s below that the windowed centre loiter rejects through the drawn
+lags (:func:`windowed_bound`, some seconds of checks a scene). ``nominal``: the calm,
+lag-free backups and margins (``planner.robust_separation: false``) in the same worlds,
+what the exact model's protocol does off its model. Each disturbed row carries its family
+(``world``) and its drawn keys (``disturbance``); every row with a step closer than s is
+followed by the ``nbo-solve`` command (run from the repository root) that flies it again,
+also in its row (``rerun``).
 Starts (``--starts``). ``recoverable`` (the default): in a disturbed world a start that
 the world's own disks do not certify (the robust disks are wider than the calm ones that
 drew the scenes) is spread, its UAVs moved away from their centroid by the first factor
@@ -74,8 +78,8 @@ Gauss-Markov gusts (``gusts``, ``mixed``) its 95 % Clopper-Pearson interval (exa
 one run are not (one scene, one gust history), so read it as a lower bound on the
 uncertainty. Last, per family, the scene kinds the violations come from. The exit code is 1
 when a recoverable start came closer than s in a world where the separation is guaranteed
-(``calm``, ``wind``, and with the robust margins ``lags``, ``adversarial`` and
-``lagged-adversarial``), else 0.
+(``calm``, ``wind``, and with the robust margins ``lags``, ``adversarial``,
+``lagged-adversarial`` and ``lags-adversarial``), else 0.
 """
 
 from __future__ import annotations
@@ -105,8 +109,10 @@ from nbo_casadi.loiter import largest_bound  # noqa: E402
 from nbo_casadi.scenario import (  # noqa: E402
     COORDINATIONS,
     POLICIES,
+    ScenarioError,
     load_scenario,
     parse_scenario,
+    replace,
 )
 from nbo_casadi.separation import closest_point  # noqa: E402
 from nbo_casadi.simulation import SEPARATION_TOL, SimulationError, run  # noqa: E402
@@ -115,12 +121,22 @@ CLOSING_ANGLES = (180, 150, 120, 90, 60, 30)
 BETAS = (1.0, 50.0, 100.0)
 ECTGS = ("none", "team", "own")
 KINDS = ("head_on", "overtake", "converge", "random")
-WORLDS = ("calm", "wind", "gusts", "lags", "mixed", "adversarial", "flown", "lagged-adversarial")
+WORLDS = (
+    "calm",
+    "wind",
+    "gusts",
+    "lags",
+    "mixed",
+    "adversarial",
+    "flown",
+    "lagged-adversarial",
+    "lags-adversarial",
+)
 GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rate with its CI
 # the families the separation is guaranteed in, with the robust margins (--margins robust)
 # and with the calm ones
 GUARANTEED = {
-    "robust": ("calm", "wind", "lags", "adversarial", "lagged-adversarial"),
+    "robust": ("calm", "wind", "lags", "adversarial", "lagged-adversarial", "lags-adversarial"),
     "nominal": ("calm", "wind"),
 }
 MARGINS = ("robust", "nominal")
@@ -273,17 +289,16 @@ def world_draws(
             {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound), **nominal}
             for _ in range(count)
         ]
-    if family == "lagged-adversarial":  # the bound's worst case through a drawn bank lag
+    if family in ("lagged-adversarial", "lags-adversarial"):  # the bound through drawn lags
         rng = np.random.default_rng([seed, WORLDS.index(family)])
-        return [
-            {
-                "wind.gust_model": "toward-nearest",
-                "wind.gust_bound": float(gust_bound),
-                "uav.bank_time_constant": round(float(rng.uniform(0.0, LAG_MAX)), 3),
-                **nominal,
-            }
-            for _ in range(count)
-        ]
+        out = []
+        for _ in range(count):
+            d = {"wind.gust_model": "toward-nearest", "wind.gust_bound": float(gust_bound)}
+            d["uav.bank_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
+            if family == "lags-adversarial":
+                d["uav.speed_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
+            out.append({**d, **nominal})
+        return out
     largest = largest_bound(_model())
     rng = np.random.default_rng([seed, WORLDS.index(family)])
     out = []
@@ -305,8 +320,36 @@ def world_draws(
         if family in ("lags", "mixed"):
             d["uav.bank_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
             d["uav.speed_time_constant"] = round(float(rng.uniform(0.0, LAG_MAX)), 3)
+        if family == "mixed" and margins == "robust":
+            d["wind.gust_bound"] = windowed_bound(
+                d["wind.gust_bound"], d["uav.bank_time_constant"], d["uav.speed_time_constant"]
+            )
         out.append({**d, **nominal})
     return out
+
+
+@functools.cache
+def windowed_bound(bound: float, bank_lag: float, speed_lag: float) -> float:
+    """The largest of ``bound`` and the multiples of BOUND_STEP below it that the windowed
+    loiter rejects through the lags (the scenario accepts it), by bisection (a bound that
+    passes is taken to pass below it too; the one returned is checked)."""
+
+    def accepted(b: float) -> bool:
+        keys = {"wind.gust_bound": b, "uav.bank_time_constant": bank_lag}
+        try:
+            replace(_model(), **keys, **{"uav.speed_time_constant": speed_lag})
+        except ScenarioError:
+            return False
+        return True
+
+    grid = [BOUND_STEP * k for k in range(1, math.ceil(bound / BOUND_STEP))] + [bound]
+    lo, hi = -1, len(grid)  # grid[lo] passes (or none did), grid[hi] does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if accepted(grid[mid]) else (lo, mid)
+    if lo < 0:
+        raise ValueError(f"no gust bound of {BOUND_STEP:g} m/s or more passes these lags")
+    return round(grid[lo], 3)
 
 
 def scene_overrides(spec: dict, horizon: int, disturbance: dict | None = None) -> dict:

@@ -6,6 +6,7 @@ window, that pass at every sampled speed), and its disk radius at 10, 20 and 30 
 
     python tools/window_loiter_room.py                        # tau 0-2 s x b 0.5-6 m/s
     python tools/window_loiter_room.py --taus 0.4 --bounds 1 6
+    python tools/window_loiter_room.py --taus 1 --speed-taus 0 1 2 --bounds 1 2
 
 The centre. A UAV at (p, theta) flying the polygon of turn Delta = g T tan(phi_b) / V and
 circle rho = V T / (2 sin(Delta / 2)) about c = p + rho e(theta + sigma (pi/2 - Delta/2))
@@ -33,7 +34,9 @@ carried error either way or not at all, and both full banks at commit: the Newto
 to 1e-9 m and every command is within phi_max, and a flown-bank error at a window's start
 (the carried one, and none) leaves one no larger at its end. The table gives, for the
 loiter bank and window that pass with the smallest disk at 20 m/s, the disk radius at 10,
-20 and 30 m/s. Speed lags are not in it (the speed is the settled one).
+20 and 30 m/s. With a speed lag (``--speed-taus``) the roll-in also waits for the speed to
+settle on its reference, from either end of the speed band in the checks, and each window's
+rollout carries the lag.
 """
 
 from __future__ import annotations
@@ -51,9 +54,9 @@ PHI_MAX = math.radians(45.0)
 T, G, V_MIN, V_MAX = 1.0, 9.81, 10.0, 30.0  # the shipped UAVs
 
 
-def best(tau: float, b: float):
+def best(tau: float, b: float, tau_v: float = 0.0):
     """(phi_b [deg], m, disk radius at 10, 20, 30 m/s) of the protocol's loiter, or None."""
-    out = _window_loiter(T, G, PHI_MAX, V_MIN, V_MAX, tau, b)
+    out = _window_loiter(T, G, PHI_MAX, V_MIN, V_MAX, tau, b, tau_v)
     if out is None:
         return None
     phi_b, m, radii, _, speeds = out
@@ -65,18 +68,26 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--taus", type=float, nargs="+", default=[0.0, 0.4, 1.0, 2.0])
     ap.add_argument("--bounds", type=float, nargs="+", default=[0.5, 1.0, 3.0, 6.0])
+    ap.add_argument("--speed-taus", type=float, nargs="+", default=[0.0])
     args = ap.parse_args(argv)
-    print("| tau_phi [s] | b [m/s] | loiter bank | window m | disk at 10 / 20 / 30 m/s [m] |")
-    print("|---|---|---|---|---|")
+    print(
+        "| tau_phi [s] | tau_V [s] | b [m/s] | loiter bank | window m "
+        "| disk at 10 / 20 / 30 m/s [m] |"
+    )
+    print("|---|---|---|---|---|---|")
     for tau in args.taus:
-        for b in args.bounds:
-            out = best(tau, b)
-            if out is None:
-                print(f"| {tau:g} | {b:g} | none | | |")
-            else:
-                phi, m, r = out
-                radii = " / ".join(f"{x:.0f}" for x in r)
-                print(f"| {tau:g} | {b:g} | {phi:.0f} deg | {m} | {radii} |")
+        for tau_v in args.speed_taus:
+            for b in args.bounds:
+                out = best(tau, b, tau_v)
+                if out is None:
+                    print(f"| {tau:g} | {tau_v:g} | {b:g} | none | | |", flush=True)
+                else:
+                    phi, m, r = out
+                    radii = " / ".join(f"{x:.0f}" for x in r)
+                    print(
+                        f"| {tau:g} | {tau_v:g} | {b:g} | {phi:.0f} deg | {m} | {radii} |",
+                        flush=True,
+                    )
     return 0
 
 
