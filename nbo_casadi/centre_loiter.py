@@ -1,4 +1,4 @@
-"""The backup loiter under bounded gusts with a bank lag: the windowed centre loiter
+"""The backup loiter under bounded gusts with the autopilot's lags: the windowed centre loiter
 (docs/model.md, 11, "The windowed centre loiter").
 
 The centre. A UAV at (p, theta) on the polygon of turn Delta = g T tan(phi_b) / V and circle

@@ -1,8 +1,8 @@
-"""A loiter for gusts and a bank lag together, checked to a number (docs/model.md, 11, "Why
-lags and gusts together are not covered yet"): the windowed centre loiter of
-nbo_casadi/centre_loiter.py, for each bank lag and gust bound the loiter bank and window the
-protocol picks (``centre_loiter.window_loiter``: the steepest bank, then the shortest
-window, that pass at every sampled speed), and its disk radius at 10, 20 and 30 m/s.
+"""The loiter for gusts and the autopilot's lags together, checked to a number (docs/model.md,
+11, "the windowed centre loiter"): the windowed centre loiter of nbo_casadi/centre_loiter.py,
+for each bank lag, speed lag and gust bound the loiter bank and window the protocol picks
+(``centre_loiter.window_loiter``: the steepest bank, then the shortest window, that pass at
+every sampled speed), and its disk radius at 10, 20 and 30 m/s.
 
     python tools/window_loiter_room.py                        # tau 0-2 s x b 0.5-6 m/s
     python tools/window_loiter_room.py --taus 0.4 --bounds 1 6
