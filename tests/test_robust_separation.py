@@ -167,12 +167,18 @@ def test_a_bound_the_windowed_loiter_cannot_reject_is_refused_naming_the_key(two
 
 DISTURBED_SLICE = 12  # the stress set's first scenes: each kind three times, N = 2..4
 WORLDS = {  # each scene's world, in turn: the adversary, wind with it, the lags, and the
-    # adversary through a bank lag (the windowed loiter)
+    # adversary through a bank lag and through both lags (the windowed loiter)
     0: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0},
     1: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 2.0, "wind.velocity": [9.0, -5.0]},
     2: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.5, "wind.velocity": [-12.0, 0.0]},
     3: {"uav.bank_time_constant": 1.0, "uav.speed_time_constant": 1.5, "wind.velocity": [5.0, 5.0]},
     4: {"wind.gust_model": "toward-nearest", "wind.gust_bound": 1.0, "uav.bank_time_constant": 1.5},
+    5: {
+        "wind.gust_model": "toward-nearest",
+        "wind.gust_bound": 1.0,
+        "uav.bank_time_constant": 1.0,
+        "uav.speed_time_constant": 1.0,
+    },
 }
 
 
@@ -180,7 +186,7 @@ WORLDS = {  # each scene's world, in turn: the adversary, wind with it, the lags
 def test_the_disturbed_stress_slice_keeps_the_separation_for_every_policy(two_uav, policy):
     """The stress set's head-on, overtaking, converging and random starts in a mean wind of
     up to 12 m/s, every UAV pushed toward its nearest neighbour at the bound every step, or
-    flown with bank and speed lags, or pushed so through a bank lag: no step of a start
+    flown with bank and speed lags, or pushed so through a bank lag or both lags: no step of a start
     recoverable under the robust disks comes closer than s, by the distances recomputed
     from the logged states."""
     recovered = 0
