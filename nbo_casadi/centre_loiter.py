@@ -57,6 +57,7 @@ SOLVE_TOL = 1e-9  # m: how close a window's gust-free centre must end to c*
 MAX_ROLL_IN = 40  # steps of roll-in tried before a commit is given up
 ROLL_TOL = 1e-3  # rad: the roll-in ends with the flown bank this close to phi_b
 SPEED_TOL = 1e-6  # m/s: and with a speed lag, the speed this close to its reference
+NEWTON_STEPS = 30
 
 
 def _speed_after(V, speed):
@@ -66,9 +67,6 @@ def _speed_after(V, speed):
         return V
     ref, tau_v, v_min, v_max, T = speed
     return lagged_speed(V, ref, 0.0, T, tau_v, v_min, v_max)[0]
-
-
-NEWTON_STEPS = 30
 
 
 def lag_share(T: float, tau: float) -> float:
