@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nbo_casadi import centre_loiter as cl
 from nbo_casadi.kinematics import flown_step
@@ -135,3 +137,40 @@ def test_with_both_lags_the_protocols_loiter_stays_in_its_disk(two_uav, scale, i
         farthest = max(farthest, np.linalg.norm(before - c), np.linalg.norm(s[0:2] - c))
     assert abs(s[2] - ref) < 1e-6  # settled on its reference
     assert bool(farthest + b * T <= radius) is inside
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(
+    speed=st.floats(10.0, 30.0),
+    ref=st.floats(10.0, 30.0),
+    heading=st.floats(-math.pi, math.pi),
+    bank=st.floats(-math.radians(45.0), math.radians(45.0)),
+    side=st.sampled_from([1, -1]),
+    seed=st.integers(0, 2**16),
+)
+def test_from_any_commit_any_bounded_gusts_stay_in_the_disk(
+    two_uav, speed, ref, heading, bank, side, seed
+):
+    """Both lags 1 s, b = 1 m/s: from any speed, speed reference, heading, flown bank and
+    side at commit, 120 steps of the protocol's loiter under gusts of random direction and
+    norm up to b (a fresh draw each step) never leave the committed disk."""
+    b = 1.0
+    sc = replace(
+        two_uav,
+        **{
+            "uav.bank_time_constant": TAU,
+            "uav.speed_time_constant": TAU_V,
+            "wind.gust_bound": b,
+            "planner.robust_separation": True,
+        },
+    )
+    rng = np.random.default_rng(seed)
+    s = np.array([0.0, 0.0, speed, heading])
+    (c, radius) = cl.loiter_disk(s, side, sc, bank, ref)
+    c, program = np.ravel(c), None
+    for _ in range(120):
+        control, program = cl.loiter_command(side, sc, s, (c, radius), bank, program, ref)
+        u = rng.normal(size=2)
+        gust = b * rng.uniform() * u / np.linalg.norm(u)
+        s, bank, ref = flown_step(s, control, sc, gust, bank, ref)
+        assert np.linalg.norm(s[0:2] - c) + b * T <= radius
