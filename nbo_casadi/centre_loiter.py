@@ -143,14 +143,20 @@ def solve(V, phi_b, m, T, g, tau, phi_f0, z0, speed=None):
 
 
 @functools.lru_cache(maxsize=1024)  # the commit's first windows repeat across starts
-def check_windows(V, phi_b, m, T, g, tau, b, phi_max, carried):
-    """Over the start offsets up to m b T and the flown-bank errors 0 and +-``carried``: (the
-    largest centre excursion max_j |z_0 + D_j| + j b T [m], the largest |phi_f - phi_b| at a
-    window's end), or None when a solve misses c* or a command exceeds phi_max."""
+def check_windows(V, phi_b, m, T, g, tau, b, phi_max, carried, reach=None):
+    """Over the start offsets up to ``reach`` b T (default m b T: a window's own gusts) and
+    the flown-bank errors 0 and +-``carried``: (the largest centre excursion max_j |z_0 +
+    D_j| + j b T [m], the largest |phi_f - phi_b| at a window's end), or None when a solve
+    misses c* or a command exceeds phi_max."""
     delta = b * T
+    reach = m if reach is None else reach
     angles = np.linspace(0.0, 2 * math.pi, DIRECTIONS, endpoint=False)
     z0 = np.array(
-        [[s * m * delta * math.cos(t), s * m * delta * math.sin(t)] for s in SIZES for t in angles]
+        [
+            [s * reach * delta * math.cos(t), s * reach * delta * math.sin(t)]
+            for s in SIZES
+            for t in angles
+        ]
     )
     worst, end_error = 0.0, 0.0
     for e in (-carried, 0.0, carried):
@@ -234,11 +240,16 @@ def disk_radius(V, phi_b, m, T, g, tau, b, phi_max, roll_tol=None, speeds=None):
         if r is None:
             return None
         K, _, far = r
-        if K > m:  # the first window starts farther out than the steady ones
-            first = check_windows(V, phi_b, K, T, g, tau, b, phi_max, carried)
+        if K > m:  # the first window starts up to K b T out, farther than the steady ones
+            first = check_windows(V, phi_b, m, T, g, tau, b, phi_max, carried, reach=K)
             if first is None:
                 return None
             radius = max(radius, rho + first[0] + b * T)
+            if first[1] > carried:  # it may leave a larger bank error: the windows after it
+                after = check_windows(V, phi_b, m, T, g, tau, b, phi_max, first[1])
+                if after is None or after[1] > first[1]:
+                    return None
+                radius = max(radius, rho + after[0] + b * T)
         radius = max(radius, far + b * T)
     return radius, carried
 
