@@ -107,21 +107,19 @@ def test_the_window_with_a_speed_lag_is_the_flown_step_flight(two_uav):
     assert s[2] == pytest.approx(ref + (V - ref) * math.exp(-M * T / TAU_V), abs=1e-9)
 
 
+def _both_lags(two_uav, b: float):
+    """The protocol's windowed loiter with both lags (TAU, TAU_V) under a gust bound b."""
+    keys = {"uav.bank_time_constant": TAU, "uav.speed_time_constant": TAU_V}
+    return replace(two_uav, **keys, **{"wind.gust_bound": b, "planner.robust_separation": True})
+
+
 @pytest.mark.parametrize("scale, inside", [(1.0, True), (3.0, False)])
 def test_with_both_lags_the_protocols_loiter_stays_in_its_disk(two_uav, scale, inside):
     """Committed slow (12 m/s) with the autopilot's speed reference at 26 m/s and full
     opposite bank: the roll-in waits for the speed to settle; then the windows. Gusts of
     ``scale`` b pushing the centre outward: inside the disk at the bound, out of it at 3x."""
     b = 1.0
-    sc = replace(
-        two_uav,
-        **{
-            "uav.bank_time_constant": TAU,
-            "uav.speed_time_constant": TAU_V,
-            "wind.gust_bound": b,
-            "planner.robust_separation": True,
-        },
-    )
+    sc = _both_lags(two_uav, b)
     s, bank, ref = np.array([0.0, 0.0, 12.0, 0.3]), -sc.phi_max, 26.0
     (c, radius) = cl.loiter_disk(s, 1, sc, bank, ref)
     c = np.ravel(c)
@@ -155,15 +153,7 @@ def test_from_any_commit_any_bounded_gusts_stay_in_the_disk(
     side at commit, 120 steps of the protocol's loiter under gusts of random direction and
     norm up to b (a fresh draw each step) never leave the committed disk."""
     b = 1.0
-    sc = replace(
-        two_uav,
-        **{
-            "uav.bank_time_constant": TAU,
-            "uav.speed_time_constant": TAU_V,
-            "wind.gust_bound": b,
-            "planner.robust_separation": True,
-        },
-    )
+    sc = _both_lags(two_uav, b)
     rng = np.random.default_rng(seed)
     s = np.array([0.0, 0.0, speed, heading])
     (c, radius) = cl.loiter_disk(s, side, sc, bank, ref)
