@@ -137,9 +137,10 @@ def backup_control(
     command from the flown ``bank``, the UAV's ``program`` and its ``speed_ref``
     (:func:`nbo_casadi.centre_loiter.loiter_command`)."""
     if windowed(scenario):
-        return centre_loiter.loiter_command(side, scenario, state, disk, bank, program, speed_ref)[
-            0
-        ]
+        control, _ = centre_loiter.loiter_command(
+            side, scenario, state, disk, bank, program, speed_ref
+        )
+        return control
     if not robust(scenario):
         return np.array([0.0, side * scenario.phi_max])
     (centre, radius) = disk
