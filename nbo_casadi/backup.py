@@ -133,7 +133,7 @@ def backup_control(
 ) -> np.ndarray:
     """The backup's control: hold the speed and bank fully to ``side``, (0, side phi_max);
     under a gust bound, the loiter's aim law about the committed ``disk`` from ``state``
-    (:func:`nbo_casadi.loiter.aim_bank`), and with a bank lag too the windowed loiter's
+    (:func:`nbo_casadi.loiter.aim_bank`), and with a bank or speed lag too the windowed loiter's
     command from the flown ``bank``, the UAV's ``program`` and its ``speed_ref``
     (:func:`nbo_casadi.centre_loiter.loiter_command`)."""
     if windowed(scenario):

@@ -178,6 +178,12 @@ def roll_command(phi_b, bank, T, tau, phi_max) -> float:
     return min(phi_max, max(-phi_max, (phi_b - c * bank) / (1.0 - c)))
 
 
+def rolled_in(bank, phi_b, tol, V, speed) -> bool:
+    """Whether a roll-in has ended: the flown bank within ``tol`` of phi_b and, with a speed
+    lag (``speed`` as in :func:`window`), the speed V within SPEED_TOL of its reference."""
+    return abs(bank - phi_b) <= tol and (speed is None or abs(V - speed[0]) <= SPEED_TOL)
+
+
 def roll_in(state, bank, phi_b, T, g, tau, phi_max, carried, b=0.0, speed=None):
     """(K, the gust-free roll-in's last centre, the farthest roll-in position from it plus
     k b T at step k [m]) from ``state`` with flown ``bank`` (left loiter), K the first step
@@ -187,8 +193,7 @@ def roll_in(state, bank, phi_b, T, g, tau, phi_max, carried, b=0.0, speed=None):
     s, path = np.array(state, float), []
     for K in range(MAX_ROLL_IN + 1):
         path.append(s[0:2])
-        settled = speed is None or abs(s[2] - speed[0]) <= SPEED_TOL
-        if abs(bank - phi_b) <= carried and settled:
+        if rolled_in(bank, phi_b, carried, s[2], speed):
             c = centre(s, phi_b, T, g)
             far = max(float(np.hypot(*(q - c))) + k * b * T for k, q in enumerate(path))
             return K, c, far
@@ -394,15 +399,13 @@ def loiter_command(
         commands, j = program
         return np.array([0.0, side * commands[j]]), (commands, j + 1)
     s, b = _mirrored(state, side), side * float(bank)
-    ref = s[2] if speed_ref is None else float(speed_ref)
-    settling = sc.speed_time_constant > 0 and abs(s[2] - ref) > SPEED_TOL
-    if program is None and (abs(b - phi_b) > roll_tol or settling):  # the program's roll-in
+    speed = _speed_lag(sc, s[2] if speed_ref is None else speed_ref)
+    if program is None and not rolled_in(b, phi_b, roll_tol, s[2], speed):  # the roll-in
         phi = roll_command(phi_b, b, sc.T, tau, sc.phi_max)
         return np.array([0.0, side * phi]), None
     theta = s[3]
     rot = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
     z0 = rot @ (centre(s, phi_b, sc.T, sc.g) - _mirror_point(disk[0], side))
-    speed = _speed_lag(sc, ref)
     x, _ = solve(s[2], phi_b, m, sc.T, sc.g, tau, b, z0[None], speed)
     _, phis, _ = window(s[2], phi_b, m, sc.T, sc.g, tau, b, x[:, 0], x[:, 1], speed)
     commands = tuple(float(np.clip(p, -sc.phi_max, sc.phi_max)) for p in phis[:, 0])

@@ -71,7 +71,7 @@ class AgentView:
     # broadcast plan (BroadcastPlan, made at step - 1), None for a UAV that has none (the
     # start, or its solve failed)
     plans: tuple | None = None
-    # under a gust bound with a bank lag: every UAV's windowed-loiter program (the free
+    # under a gust bound with a bank or speed lag: every UAV's windowed-loiter program (the free
     # safety broadcast, nbo_casadi.centre_loiter.loiter_command)
     backup_programs: tuple | None = None
 

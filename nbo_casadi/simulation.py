@@ -109,8 +109,9 @@ class World:
     # planner.coordination shared or planner.neighbours K > 0: every agent's last broadcast
     # plan (policies.BroadcastPlan, None where it has none); None in the joint mode
     plans: list | None = None
-    # under a gust bound with a bank lag: each UAV's windowed-loiter program (the rest of its
-    # window, centre_loiter.loiter_command; None: not loitering), the free broadcast beside its side
+    # under a gust bound with a bank or speed lag: each UAV's windowed-loiter program (the
+    # rest of its window, centre_loiter.loiter_command; None: not loitering), the free
+    # broadcast beside its side
     backup_programs: list | None = None
 
 

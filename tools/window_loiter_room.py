@@ -33,10 +33,10 @@ in 16 directions and 4 sizes, the flown bank at a window's start off phi_b by th
 carried error either way or not at all, and both full banks at commit: the Newton solve meets c*
 to 1e-9 m and every command is within phi_max, and a flown-bank error at a window's start
 (the carried one, and none) leaves one no larger at its end. The table gives, for the
-loiter bank and window that pass with the smallest disk at 20 m/s, the disk radius at 10,
-20 and 30 m/s. With a speed lag (``--speed-taus``) the roll-in also waits for the speed to
-settle on its reference, from either end of the speed band in the checks, and each window's
-rollout carries the lag.
+loiter bank and window the protocol picks, the disk radius at 10, 20 and 30 m/s. With a
+speed lag (``--speed-taus``) the roll-in also waits for the speed to settle on its
+reference, from either end of the speed band in the checks, and each window's rollout
+carries the lag.
 """
 
 from __future__ import annotations
