@@ -3,9 +3,9 @@ against closed forms; the wind-aware planner against the same scene in calm air.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,20 +27,41 @@ def _strip_seconds(x):
     return x
 
 
-# sha256 of the per-step log (wall-clock seconds left out) of 4-step runs of the shipped
-# scenes, recorded at commit 6825061, before the world had wind, gusts or lags
-RECORDED = {
-    ("two_uav", "nbo"): "6ff226cb2615d77c2352d01911a88da62992891d44773717d4e92e42851486ed",
-    ("two_uav", "greedy"): "773b833500362e26d558069c4ed40b49c5303e9eab5cda2ff81eed9f5347da65",
-    ("three_uav", "nbo"): "0aa07cdfea48db3a131888b928f68198fa0632a31d9456a78914aba17ff9017b",
-}
+# the per-step logs (wall-clock seconds left out) of 4-step runs of the shipped scenes by the
+# code before the world had wind, gusts or lags (commit 6825061), recorded on an AMD EPYC
+# machine of this project; today's code gives these bytes there (cmp), and other processors
+# may round transcendental functions differently in the last bit
+RECORDED = Path(__file__).parent / "data" / "recorded_runs"
+RUNS = [("two_uav", "nbo"), ("two_uav", "greedy"), ("three_uav", "nbo")]
 
 
-@pytest.mark.parametrize("scene, policy", sorted(RECORDED))
+def _leaves(x, path=""):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _leaves(v, f"{path}.{k}")
+    elif isinstance(x, list):
+        for n, v in enumerate(x):
+            yield from _leaves(v, f"{path}[{n}]")
+    else:
+        yield path, x
+
+
+@pytest.mark.parametrize("scene, policy", RUNS)
 def test_no_disturbance_is_the_run_recorded_before_the_disturbances_existed(scene, policy):
+    """The same log: every non-float entry equal, every float within 1e-9 relative (a
+    gust drawn, a lag flown or a planner changed moves them by orders more)."""
     sc = load_scenario(SCENARIOS / f"{scene}.yaml", {"steps": 4})
     text = json.dumps(_strip_seconds(list(run(sc, policy=policy).steps)), allow_nan=False)
-    assert hashlib.sha256(text.encode()).hexdigest() == RECORDED[scene, policy]
+    recorded = (RECORDED / f"{scene}_{policy}.json").read_text()
+    if text == recorded:
+        return
+    got, want = list(_leaves(json.loads(text))), list(_leaves(json.loads(recorded)))
+    assert [k for k, _ in got] == [k for k, _ in want]
+    for (key, a), (_, b) in zip(got, want, strict=True):
+        if isinstance(b, float) and isinstance(a, (int, float)):
+            assert a == pytest.approx(b, rel=1e-9, abs=1e-9), key
+        else:
+            assert a == b, key
 
 
 def test_the_flown_step_without_drift_or_lag_is_the_planner_step_to_the_bit(two_uav):
