@@ -281,6 +281,13 @@ def code_options(options: dict) -> dict:
     }
 
 
+def library_options(options: dict) -> dict:
+    """The options to load a compiled library with: all but the derivative functions given
+    as options (``grad_f``, ``hess_lag``), which the library holds compiled under IPOPT's
+    names."""
+    return {k: v for k, v in options.items() if not isinstance(v, ca.Function)}
+
+
 def structure_key(nlp: dict, options: dict, flags: tuple[str, ...] | None = None) -> str:
     """SHA-256 of what the compiled library depends on: the NLP's expressions, the options
     that shape the generated code (:func:`code_options`), the compiler flags."""
@@ -418,11 +425,30 @@ def _link_in_background(job: dict) -> None:
         shutil.rmtree(job["folder"], ignore_errors=True)
 
 
+def instructions(function: ca.Function) -> int:
+    """The SX instructions of ``function``: its own, or for an MX function (the split
+    derivatives of a shared-plan NLP) those of every SX function it calls, each once."""
+    seen: dict[str, int] = {}
+
+    def visit(fn: ca.Function) -> None:
+        if fn.name() in seen:
+            return
+        if fn.class_name() == "SXFunction":
+            seen[fn.name()] = int(fn.n_instructions())
+            return
+        seen[fn.name()] = 0
+        for inner in fn.find_functions(1):
+            visit(inner)
+
+    visit(function)
+    return sum(seen.values())
+
+
 def _hessian_instructions(solver: ca.Function) -> int:
     try:
-        return int(solver.get_function("nlp_hess_l").n_instructions())
+        return instructions(solver.get_function("nlp_hess_l"))
     except RuntimeError:  # no exact Hessian (e.g. limited-memory): judge by the gradient
-        return int(solver.get_function("nlp_grad_f").n_instructions())
+        return instructions(solver.get_function("nlp_grad_f"))
 
 
 def _through_cache(
@@ -668,7 +694,7 @@ def compiled_nlpsol(
         directory,
         name,
         key,
-        lambda path: ca.nlpsol(name, "ipopt", str(path), options),
+        lambda path: ca.nlpsol(name, "ipopt", str(path), library_options(options)),
         build,
         background,
     )
@@ -717,7 +743,8 @@ class LazySolver:
         """Switch to the library compiled in the background, once it is there."""
         self._next_poll = time.monotonic() + POLL_SECONDS
         loaded, self.info = poll_background(
-            self.info, lambda path: ca.nlpsol(self.name, "ipopt", str(path), self.options)
+            self.info,
+            lambda path: ca.nlpsol(self.name, "ipopt", str(path), library_options(self.options)),
         )
         if loaded is not None:
             self._solver = loaded
@@ -755,8 +782,11 @@ class SolverVariant:
                 library = str(info.library)
         if self._solver is None or library != self._source:  # first call, or base compiled
             name = self.base.name if isinstance(self.base, LazySolver) else self.base.name()
-            source = self.nlp if library is None else library
-            self._solver, self._source = ca.nlpsol(name, "ipopt", source, self.options), library
+            if library is None:
+                solver = ca.nlpsol(name, "ipopt", self.nlp, self.options)
+            else:
+                solver = ca.nlpsol(name, "ipopt", library, library_options(self.options))
+            self._solver, self._source = solver, library
         return self._solver
 
     def __call__(self, *args, **kwargs):

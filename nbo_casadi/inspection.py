@@ -29,7 +29,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .compile import LazySolver
+from .compile import LazySolver, instructions
 from .kinematics import CONTROL_SIZE, STATE_SIZE
 from .nbo import NBOProblem, SolveResult, WarmStart
 from .network import pair_index, shortest_path
@@ -243,7 +243,7 @@ def derivative_structure(problem: NBOProblem) -> dict:
             "nnz_full": 2 * hess_triu.nnz() - n_diag,
             "density": (2 * hess_triu.nnz() - n_diag) / max(nx * nx, 1),
         },
-        "instructions": {name: s.get_function(name).n_instructions() for name in ORACLE},
+        "instructions": {name: instructions(s.get_function(name)) for name in ORACLE},
         "function_class": {name: s.get_function(name).class_name() for name in ORACLE},
     }
 
@@ -280,10 +280,13 @@ def solver_code(problem: NBOProblem) -> str:
 
 
 def ipopt_options(problem: NBOProblem) -> dict:
+    given = {k: v for k, v in problem.options.items() if isinstance(v, ca.Function)}
+    derivatives = "derivatives from CasADi's SX expression graphs"
+    if given:  # the shared-plan frame's split derivatives (nbo.split_derivatives)
+        derivatives += ", the " + " and ".join(given) + " split at the mapped target block"
     return {
-        "set": dict(problem.options),
-        "note": "every other IPOPT option at its default (exact Hessian, "
-        "derivatives from CasADi's SX expression graphs)",
+        "set": {k: (str(v) if k in given else v) for k, v in problem.options.items()},
+        "note": f"every other IPOPT option at its default (exact Hessian, {derivatives})",
     }
 
 
@@ -607,7 +610,8 @@ def format_report(r: dict) -> str:
         f"  Lagrangian Hessian   {hess['shape'][0]} x {hess['shape'][1]}: nnz "
         f"{hess['nnz_full']} full, {hess['nnz_upper_triangle']} in the upper triangle IPOPT "
         f"gets ({100 * hess['density']:.1f} %)",
-        "  SX instructions: " + ", ".join(f"{k} {v}" for k, v in d["instructions"].items()),
+        "  SX instructions (an MX function: those of the SX functions it calls): "
+        + ", ".join(f"{k} {v}" for k, v in d["instructions"].items()),
         "  IPOPT options: " + ", ".join(f"{k}={v}" for k, v in r["ipopt_options"]["set"].items()),
         f"    ({r['ipopt_options']['note']})",
     ]

@@ -873,14 +873,17 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         # neighbours' nodes), inputs of the block like its own path
         sel_pos = message_positions(symmetric, senders=range(1, N))
         hist = ca.horzcat(*[P["hist_xi"][:, c * M + m] for m in range(M) for c in range(L)])
-        trace, ectg = mapped(
+        args = [
             P["xi0"], P["P0"], hist if L else ca.SX(2, 0),
             ca.horzcat(*[pos(0, n) for n in range(1, H + 1)]), P["sense"][0],
             ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0),
             ca.horzcat(*[ca.sum1(w).T for w in weights]),
             keep if keep is not None else ca.SX(0, 1),
             ca.horzcat(*ends[1:]) if len(ends) > 1 else ca.SX(2, 0),
-        )  # fmt: skip
+        ]  # fmt: skip
+        cost = ca.sum1(ca.vertcat(*t)) + (e if sc.ectg != "none" else 0)
+        targets.append(TargetBlock(list(b.values()), b["own"], cost, args, M))
+        trace, ectg = mapped(*args)
         return trace.T, ectg.T
 
     nested_at: list[ca.SX] = []  # each lift point's value as a function of (x, p)
@@ -890,6 +893,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         return _unvech(nested_at[-1], value.shape)
 
     mapped = _mapped(sc, st)
+    targets: list[TargetBlock] = []  # the mapped block, for its split derivatives
     # nested: the cost as a function of (x, p)
     traces, ectg = mapped_belief() if mapped else belief(at)
     lifted_vars: list[ca.SX] = []  # z, one block per lift point
@@ -985,12 +989,16 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         "print_time": False,
         "error_on_fail": False,
         # the parameters' multipliers are never read; their gradient is not smooth where
-        # two UAVs coincide (the separation rows' scale), so it is not computed
+        # two UAVs coincide (the separation rows' scale), so it is not computed, nor the
+        # function that would (its code is a fifth of a large NLP's)
         "calc_lam_p": False,
+        "no_nlp_grad": True,
     }
     # common subexpressions merged (e.g. R's off-diagonal entry, built twice): fewer
     # instructions in f, g and the derivatives IPOPT's oracle builds from them
     nlp = {"x": ca.vertcat(x, z, sep.slack), "p": p, "f": ca.cse(f_nlp), "g": ca.cse(g)}
+    if targets:  # the shared-plan frame: the targets' derivatives from the block, mapped
+        options.update(split_derivatives(nlp, ca.sum2(comm) + sep.penalty, targets[0]))
     if compile_enabled():  # the default: C code, compiled on first solve, cached on disk
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:
@@ -1038,6 +1046,77 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         else None,
         warm_solver,
     )
+
+
+@dataclass(frozen=True)
+class TargetBlock:
+    """One target's belief recursion as the shared-plan frame maps it over the targets:
+    the block's input symbols, its own path among them (2 x H, the planned UAV's positions
+    at nodes 1..H), its cost (sum_k Tr P+_k + ECTG) in those symbols, and the NLP's
+    arguments of the mapped call, in (x, p)."""
+
+    inputs: list
+    own: ca.SX
+    cost: ca.SX
+    args: list
+    n_targets: int
+
+
+def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
+    """IPOPT's gradient and Hessian of the Lagrangian of a shared-plan NLP, split at the
+    mapped target block, as ``nlpsol`` options (``grad_f``, ``hess_lag``); {} where the
+    split does not apply.
+
+    With f = sum_m c_m(o(x), p) + f_rest(x, p), where only the block's own path o depends
+    on x and o = S x is a selection of the planned states (multiple shooting):
+
+        grad f     = S^T sum_m grad_o c_m + grad f_rest
+        hess L     = lam_f S^T (sum_m hess_o c_m) S + hess (lam_f f_rest + lam_g^T g)
+
+    The block's gradient and 2H x 2H Hessian are one function mapped over the targets (a
+    loop in the generated code), where CasADi's own derivatives of the SX graph call the
+    block's derivative once per target and planned coordinate, each call copying every
+    input: at 64 targets that was 768 calls and nine tenths of the Hessian's C."""
+    x, p, g = nlp["x"], nlp["p"], nlp["g"]
+    own_at = next(i for i, a in enumerate(block.args) if a.shape == block.own.shape)
+    if any(ca.depends_on(a, x) for i, a in enumerate(block.args) if i != own_at):
+        return {}
+    S = ca.jacobian(ca.vec(block.args[own_at]), x)
+    if ca.depends_on(S, x):
+        return {}
+    S = ca.DM(ca.Function("nbo_own_selection", [], [S])()["o0"])
+    o = ca.vec(block.own)
+    hess_c, grad_c = ca.hessian(block.cost, o)
+    derivatives = ca.Function(
+        "nbo_target_derivatives", block.inputs, [block.cost, grad_c, ca.vec(hess_c)]
+    ).map("nbo_target_derivatives_map", "serial", block.n_targets, [], [])
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
+    rest_grad = ca.Function("nbo_rest_grad", [x, p], [f_rest, ca.gradient(f_rest, x)])
+    rest_hess = ca.Function(
+        "nbo_rest_hess",
+        [x, p, lam_f, lam_g],
+        [ca.triu(ca.hessian(lam_f * f_rest + ca.dot(lam_g, g), x)[0])],
+    )
+    xm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
+    lfm, lgm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    args = ca.Function("nbo_target_inputs", [x, p], block.args)(xm, pm)
+    cost, grad, hess = derivatives(*args)
+    n = o.numel()
+    f_r, grad_r = rest_grad(xm, pm)
+    hess_r = rest_hess(xm, pm, lfm, lgm)
+    f = ca.sum2(cost) + f_r
+    grad_f = grad_r + ca.mtimes(S.T, ca.sum2(grad))
+    hess_l = hess_r + ca.triu(lfm * ca.mtimes([S.T, ca.reshape(ca.sum2(hess), n, n), S]))
+    return {
+        "grad_f": ca.Function("nbo_grad_f", [xm, pm], [f, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+        "hess_lag": ca.Function(
+            "nbo_hess_l",
+            [xm, pm, lfm, lgm],
+            [hess_l],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        ),
+    }
 
 
 def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:

@@ -86,6 +86,41 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
     np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, p)), rtol=1e-9, atol=1e-9)
 
 
+def test_the_split_derivatives_are_casadis_own(three_uav):
+    """The shared-plan NLP's gradient and Lagrangian Hessian, split at the mapped target
+    block (nbo.split_derivatives), equal those CasADi derives from the whole SX graph, with
+    the same sparsity, at a planned state with messages booked and the separation rows on;
+    a joint NLP keeps CasADi's own."""
+    from nbo_casadi.compile import library_options
+
+    sc = _shared(replace(three_uav, **{"planner.beta": 30.0, "uav.min_separation": 25.0}))
+    problem, view, inputs = _agent0_at_step1(sc, shared=True)
+    st = problem.structure
+    assert sc.min_separation > 0 and {"grad_f", "hess_lag"} <= set(problem.options)
+    rng = np.random.default_rng(11)
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.5, 0.5, (1, sc.horizon, 2)))
+    positions = problem.positions(x, problem.pack_params(inputs, CommParams.none(st)))
+    comm = encode_comm(st, 0, ((1, 1), None, (2, 0)) * 2, positions, sc.comm_range)
+    p = problem.pack_params(inputs, comm)
+    own = ca.nlpsol("own", "ipopt", problem.nlp, library_options(problem.options))
+    n_g = problem.nlp["g"].numel()
+    for _ in range(3):
+        xn = problem.nlp_x0(x, p)
+        xn = xn + rng.normal(0, 0.5, xn.size)
+        lam_f, lam_g = rng.uniform(0.5, 2.0), rng.normal(0, 10, n_g)
+        f_own, g_own = own.get_function("nlp_grad_f")(xn, p)
+        f_split, g_split = problem.options["grad_f"](xn, p)
+        assert float(f_split) == pytest.approx(float(f_own), rel=1e-12)
+        np.testing.assert_allclose(np.asarray(g_split), np.asarray(g_own), rtol=1e-10, atol=1e-9)
+        h_own = own.get_function("nlp_hess_l")(xn, p, lam_f, lam_g)
+        h_split = problem.options["hess_lag"](xn, p, lam_f, lam_g)
+        assert h_split.sparsity() == h_own.sparsity()
+        scale = np.max(np.abs(h_own.nonzeros()))
+        np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
+    joint, _, _ = _agent0_at_step1(three_uav, shared=False)
+    assert "hess_lag" not in joint.options
+
+
 def _rollout(sc, state, controls):
     out = []
     for u in controls:

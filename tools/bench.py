@@ -153,7 +153,7 @@ def bench_build(cold: bool) -> dict:
         row = {"build_s": time.perf_counter() - t}
         plain = casadi.nlpsol("nbo", "ipopt", problem.nlp, problem.options)
         hess = plain.get_function("nlp_hess_l")
-        row["hessian_instructions"] = int(hess.n_instructions())
+        row["hessian_instructions"] = cc.instructions(hess)
         if cold:
             with tempfile.TemporaryDirectory() as tmp:
                 _, info = cc.compiled_nlpsol("nbo", problem.nlp, problem.options, Path(tmp))
