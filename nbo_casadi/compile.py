@@ -322,41 +322,71 @@ def _valid(library: Path, meta: Path, key: str) -> bool:
         return False
 
 
-def _generate(function: ca.Function, name: str, folder: str) -> str:
+def _generate(function: ca.Function, name: str, folder: str) -> list[str]:
     """Write C for ``function`` (an nlpsol: the functions it calls) into ``folder``; returns
-    the source file's name."""
-    source = f"{name}.c"
+    the source files' names. An nlpsol with derivative functions given as options gets two
+    files, the NLP's own functions and the given ones, compiled side by side."""
     cwd = os.getcwd()
     os.chdir(folder)  # the code generators write into the working directory
     try:
+        if function.is_a("Nlpsol", True) and _given_derivatives(function):
+            # generate_dependencies writes the functions CasADi derives, not those given
+            # as options (grad_f, hess_lag): the oracle and every function, by name; each
+            # file's helpers carry its own prefix (its name), so the two link together
+            parts = {f"{name}_nlp.c": [function.oracle()], f"{name}_derivatives.c": []}
+            for oracle_name in function.get_function():
+                fn = function.get_function(oracle_name)
+                given = fn.class_name() != "SXFunction"
+                parts[f"{name}_derivatives.c" if given else f"{name}_nlp.c"].append(fn)
+            for source, functions in parts.items():
+                code = ca.CodeGenerator(source)
+                for fn in functions:
+                    code.add(fn)
+                code.generate()
+            return list(parts)
+        source = f"{name}.c"
         if function.is_a("Nlpsol", True):
             function.generate_dependencies(source)
         else:
             function.generate(source)
+        return [source]
     finally:
         os.chdir(cwd)
-    return source
+
+
+def _given_derivatives(solver: ca.Function) -> bool:
+    """Whether an nlpsol runs derivative functions given as options (MX functions, where
+    CasADi derives SX ones from the NLP's expressions)."""
+    return any(solver.get_function(n).class_name() != "SXFunction" for n in solver.get_function())
 
 
 def _link(job: dict) -> None:
-    """Compile ``job["source"]`` (in ``job["folder"]``) into ``job["library"]`` with its
-    record ``job["meta"]``, both appearing atomically (``os.replace``)."""
+    """Compile ``job["sources"]`` (in ``job["folder"]``) into ``job["library"]`` with its
+    record ``job["meta"]``, both appearing atomically (``os.replace``); several sources are
+    compiled in parallel, then linked."""
     begin = time.perf_counter()
     folder, library, meta = Path(job["folder"]), Path(job["library"]), Path(job["meta"])
     built = folder / library.name
-    subprocess.run(
-        [
-            job["cc"],
-            "-fPIC",
-            "-shared",
-            *job["flags"],
-            str(folder / job["source"]),
-            "-o",
-            str(built),
-        ],
-        check=True,
-        capture_output=True,
-    )
+    cc, flags, sources = job["cc"], job["flags"], [str(folder / s) for s in job["sources"]]
+    if len(sources) == 1:
+        run = [cc, "-fPIC", "-shared", *flags, sources[0], "-o", str(built)]
+        subprocess.run(run, check=True, capture_output=True)
+    else:
+        objects = [source[:-2] + ".o" for source in sources]
+        compiles = [
+            subprocess.Popen(
+                [cc, "-fPIC", "-c", *flags, source, "-o", obj],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+            )
+            for source, obj in zip(sources, objects, strict=True)
+        ]
+        for proc in compiles:
+            _, err = proc.communicate()
+            if proc.returncode:
+                raise subprocess.CalledProcessError(proc.returncode, proc.args, stderr=err)
+        run = [cc, "-fPIC", "-shared", *objects, "-o", str(built)]
+        subprocess.run(run, check=True, capture_output=True)
     record = {
         "key": job["key"],
         "sha256": _sha256(built),
@@ -394,7 +424,7 @@ def _compile(
     job["flags"] = list(flags)
     handed_over = False  # the detached compiler removes the folder when it is done
     try:
-        job["source"] = _generate(function, name, folder)
+        job["sources"] = _generate(function, name, folder)
         job["codegen_seconds"] = time.perf_counter() - begin
         if lock is not None:
             fd = lock.hand_over()

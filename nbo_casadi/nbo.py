@@ -1087,8 +1087,12 @@ def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
     S = ca.DM(ca.Function("nbo_own_selection", [], [S])()["o0"])
     o = ca.vec(block.own)
     hess_c, grad_c = ca.hessian(block.cost, o)
+    # empty inputs (no history, no delay) left out: mapped, CasADi's C copies them from null
+    used = [n for n, v in enumerate(block.inputs) if v.numel()]
     derivatives = ca.Function(
-        "nbo_target_derivatives", block.inputs, [block.cost, grad_c, ca.vec(hess_c)]
+        "nbo_target_derivatives",
+        [block.inputs[n] for n in used],
+        [block.cost, grad_c, ca.vec(hess_c)],
     ).map("nbo_target_derivatives_map", "serial", block.n_targets, [], [])
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
     rest_grad = ca.Function("nbo_rest_grad", [x, p], [f_rest, ca.gradient(f_rest, x)])
@@ -1099,7 +1103,7 @@ def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
     )
     xm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
     lfm, lgm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-    args = ca.Function("nbo_target_inputs", [x, p], block.args)(xm, pm)
+    args = ca.Function("nbo_target_inputs", [x, p], [block.args[n] for n in used])(xm, pm)
     cost, grad, hess = derivatives(*args)
     n = o.numel()
     f_r, grad_r = rest_grad(xm, pm)
@@ -1108,9 +1112,9 @@ def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
     grad_f = grad_r + ca.mtimes(S.T, ca.sum2(grad))
     hess_l = hess_r + ca.triu(lfm * ca.mtimes([S.T, ca.reshape(ca.sum2(hess), n, n), S]))
     return {
-        "grad_f": ca.Function("nbo_grad_f", [xm, pm], [f, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+        "grad_f": ca.Function("nlp_grad_f", [xm, pm], [f, grad_f], ["x", "p"], ["f", "grad_f_x"]),
         "hess_lag": ca.Function(
-            "nbo_hess_l",
+            "nlp_hess_l",
             [xm, pm, lfm, lgm],
             [hess_l],
             ["x", "p", "lam_f", "lam_g"],

@@ -1,5 +1,6 @@
 """planner.coordination: the shared-plan NLP against the joint one (docs/model.md, 9b)."""
 
+import shutil
 from dataclasses import replace as dc_replace
 
 import casadi as ca
@@ -119,6 +120,28 @@ def test_the_split_derivatives_are_casadis_own(three_uav):
         np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
     joint, _, _ = _agent0_at_step1(three_uav, shared=False)
     assert "hess_lag" not in joint.options
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C")
+def test_the_split_derivatives_compile_into_one_library_and_solve_alike(three_uav, tmp_path):
+    """The shared-plan NLP's C is two sources (its own functions, the given derivatives)
+    compiled side by side and linked into one library, which IPOPT loads by the usual names
+    and which solves as the uncompiled NLP does."""
+    from nbo_casadi import compile as cc
+
+    sc = _shared(replace(three_uav, **{"planner.horizon": 3, "uav.min_separation": 25.0}))
+    problem, view, inputs = _agent0_at_step1(sc, shared=True)
+    p = problem.pack_params(inputs, CommParams.none(problem.structure))
+    x0 = problem.nlp_x0(problem.rollout(inputs.uav_states, np.zeros((1, sc.horizon, 2))), p)
+    compiled, info = cc.compiled_nlpsol("nbo", problem.nlp, problem.options, tmp_path, ("-O0",))
+    assert info.compiled, info.reason
+    assert compiled.get_function("nlp_hess_l").class_name() != "MXFunction"
+    bounds = dict(lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
+    plain = ca.nlpsol("plain", "ipopt", problem.nlp, problem.options)
+    a, b = plain(x0=x0, p=p, **bounds), compiled(x0=x0, p=p, **bounds)
+    assert compiled.stats()["return_status"] == "Solve_Succeeded"
+    assert float(b["f"]) == pytest.approx(float(a["f"]), rel=1e-9)
+    np.testing.assert_allclose(np.asarray(b["x"]), np.asarray(a["x"]), rtol=1e-6, atol=1e-6)
 
 
 def _rollout(sc, state, controls):
