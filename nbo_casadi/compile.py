@@ -4,7 +4,10 @@ cached on disk, so that the next process starts with the compiled solver at once
 What is compiled: the functions IPOPT calls (objective, constraints, their gradients and
 Jacobians, the exact Hessian of the Lagrangian), written by CasADi's code generator
 (``nlpsol.generate_dependencies``) and built into a shared library with the system C
-compiler; the solver is then ``nlpsol(name, "ipopt", "<library>.so", options)``.
+compiler; the solver is then ``nlpsol(name, "ipopt", "<library>.so", options)``. An NLP
+whose gradient and Hessian are given as options (the shared-plan frame's split
+derivatives, :func:`nbo_casadi.nbo.split_derivatives`) is written function by function into
+two C files, its own functions and the given ones, compiled side by side and linked.
 
 Why (measured on this 2-core machine, ``tools/bench.py``): in the NBO NLP nearly all the
 time of an uncompiled solve is the exact Hessian of the covariance recursion, evaluated by
