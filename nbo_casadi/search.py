@@ -412,6 +412,27 @@ def _split_objective_map(problem: NBOProblem, n: int) -> ca.Function:
     return entry.maps[key]
 
 
+# candidates evaluated per call of J's map: batches are cut into chunks of at most this many
+# columns, each padded to a power of two, so a problem needs at most log2(SCORE_CHUNK) + 1
+# maps (creating one at 64 x 64 took a second, and each holds its batch's work memory)
+SCORE_CHUNK = 64
+
+
+def _in_chunks(mapped: Callable[[int], ca.Function], fixed: tuple, columns: np.ndarray):
+    """``mapped(n)(*fixed, columns)`` for any number of columns, through maps of at most
+    SCORE_CHUNK columns whose sizes are powers of two (the last columns repeated to fill a
+    map: each column is evaluated alone, so the results are those of one map of them all)."""
+    out = []
+    for a in range(0, columns.shape[1], SCORE_CHUNK):
+        chunk = columns[:, a : a + SCORE_CHUNK]
+        n = chunk.shape[1]
+        size = 1 << (n - 1).bit_length()
+        if size > n:
+            chunk = np.hstack([chunk, np.repeat(chunk[:, -1:], size - n, axis=1)])
+        out.append(np.asarray(mapped(size)(*fixed, chunk)).ravel()[:n])
+    return np.concatenate(out) if out else np.zeros(0)
+
+
 class SequenceScorer:
     """The true cost (docs/model.md, 9: stage costs, Dijkstra D, ECTG) of comm sequences on
     ONE fixed joint trajectory ``x``, many at a time.
@@ -496,15 +517,18 @@ class SequenceScorer:
             columns = np.asarray(todo, int).T + self.offset[:, None]  # (H, n)
             weights = self.delta[:, columns].sum(axis=1)
             self.n_evaluated += len(todo)
-            belief = _split_objective_map(self.problem, len(todo))(self.x, self.base, weights)
-            costs = np.asarray(belief).ravel() + self.comm_cost[columns].sum(axis=0)
+            belief = _in_chunks(
+                lambda n: _split_objective_map(self.problem, n), (self.x, self.base), weights
+            )
+            costs = belief + self.comm_cost[columns].sum(axis=0)
             costs += self.penalty
             self.seen.update(zip(todo, costs.tolist(), strict=True))
         elif todo:
             params = self.params(todo)
             self.n_evaluated += len(todo)
-            costs = _objective_map(self.problem, len(todo))(self.x, params) + self.penalty
-            self.seen.update(zip(todo, np.asarray(costs).ravel().tolist(), strict=True))
+            costs = _in_chunks(lambda n: _objective_map(self.problem, n), (self.x,), params)
+            costs += self.penalty
+            self.seen.update(zip(todo, costs.tolist(), strict=True))
         return np.array([self.seen[i] for i in batch])
 
     def cost(self, indices: Sequence[int]) -> float:
@@ -513,8 +537,8 @@ class SequenceScorer:
     def costs(self, params: np.ndarray) -> np.ndarray:
         """Costs of raw parameter columns ``params`` (n_p, n) at the fixed trajectory."""
         self.n_evaluated += params.shape[1]
-        costs = _objective_map(self.problem, params.shape[1])(self.x, params)
-        return np.asarray(costs).ravel() + self.penalty
+        costs = _in_chunks(lambda n: _objective_map(self.problem, n), (self.x,), params)
+        return costs + self.penalty
 
     def neighbours(self, indices: tuple[int, ...]) -> list[tuple[int, ...]]:
         """Every sequence one change away: one step's option replaced (sum_k (1 + (N-1)(L+1))
