@@ -542,7 +542,8 @@ def _matching_solve(plan, records, orders):
         if seq != tuple(plan.sequence):
             continue
         controls = r.problem.controls(r.result.x)
-        if sorted(o) == list(range(len(o))) and r.problem.n_x == len(plan.x):
+        every_uav = len(controls) == len(o)  # not the shared-plan frame's one UAV
+        if every_uav and sorted(o) == list(range(len(o))) and r.problem.n_x == len(plan.x):
             world = np.empty_like(controls)
             world[o] = controls
             if not np.array_equal(world, r.problem.controls(plan.x)):

@@ -300,6 +300,18 @@ def test_other_policies_are_inspected_through_the_registry(tiny, policy):
     assert report["solve"]["best"]["ipopt_status"] == "Solve_Succeeded"
 
 
+def test_a_shared_plan_is_inspected_and_its_solve_matched(three_uav):
+    """The shared-plan frame plans one UAV: its solve is found among the captured ones
+    (its controls are not the joint plan's N rows), and the breakdown adds up."""
+    sc = replace(three_uav, **{"planner.coordination": "shared"})
+    report, problem, records = inspect(sc, agent=0, policy="nbo", step=1, solve=True)
+    assert problem.structure.shared_plans and report["structure"]["n_uavs"] == sc.n_uavs
+    best = report["solve"]["best"]
+    assert best["ipopt_status"] == "Solve_Succeeded"
+    total = sum(sum(r["trace"]) + r["comm"] for r in report["solve"]["cost_by_step"])
+    assert total + sum(best["ectg"]) == pytest.approx(best["true_cost"], rel=1e-9)
+
+
 # ----- export, spy, CLI ----------------------------------------------------------------------
 def test_export_reloads_and_reproduces_the_solve(tiny, tiny_file, tmp_path):
     out = tmp_path / "exp"
