@@ -998,7 +998,10 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     # instructions in f, g and the derivatives IPOPT's oracle builds from them
     nlp = {"x": ca.vertcat(x, z, sep.slack), "p": p, "f": ca.cse(f_nlp), "g": ca.cse(g)}
     if targets:  # the shared-plan frame: the targets' derivatives from the block, mapped
-        options.update(split_derivatives(nlp, ca.sum2(comm) + sep.penalty, targets[0]))
+        split = split_derivatives(nlp, ca.sum2(comm) + sep.penalty, targets[0])
+        if solver_opts["hessian"] != "exact":  # IPOPT's L-BFGS asks for no Hessian
+            split.pop("hess_lag", None)
+        options.update(split)
     if compile_enabled():  # the default: C code, compiled on first solve, cached on disk
         solver = LazySolver("nbo", nlp, options, compiled=True)
     else:

@@ -87,21 +87,32 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
     np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, p)), rtol=1e-9, atol=1e-9)
 
 
-def test_the_split_derivatives_are_casadis_own(three_uav):
+@pytest.mark.parametrize(
+    "keys",
+    [
+        {},
+        {"planner.ectg": "none", "planner.history": 0},
+        {"network.delay_steps": 1, "network.loss_probability": 0.2},
+    ],
+)
+def test_the_split_derivatives_are_casadis_own(three_uav, keys):
     """The shared-plan NLP's gradient and Lagrangian Hessian, split at the mapped target
     block (nbo.split_derivatives), equal those CasADi derives from the whole SX graph, with
-    the same sparsity, at a planned state with messages booked and the separation rows on;
-    a joint NLP keeps CasADi's own."""
+    the same sparsity, at a planned state with messages booked and the separation rows on
+    (with the cost-to-go or without it and without history; with a delay-aware belief); a
+    joint NLP keeps CasADi's own, and IPOPT's L-BFGS gets no Hessian."""
     from nbo_casadi.compile import library_options
 
-    sc = _shared(replace(three_uav, **{"planner.beta": 30.0, "uav.min_separation": 25.0}))
+    keys = {"planner.beta": 30.0, "uav.min_separation": 25.0, **keys}
+    sc = _shared(replace(three_uav, **keys))
     problem, view, inputs = _agent0_at_step1(sc, shared=True)
     st = problem.structure
     assert sc.min_separation > 0 and {"grad_f", "hess_lag"} <= set(problem.options)
     rng = np.random.default_rng(11)
     x = problem.rollout(inputs.uav_states, rng.uniform(-0.5, 0.5, (1, sc.horizon, 2)))
     positions = problem.positions(x, problem.pack_params(inputs, CommParams.none(st)))
-    comm = encode_comm(st, 0, ((1, 1), None, (2, 0)) * 2, positions, sc.comm_range)
+    lag = min(1, sc.history)
+    comm = encode_comm(st, 0, ((1, lag), None, (2, 0)) * 2, positions, sc.comm_range)
     p = problem.pack_params(inputs, comm)
     own = ca.nlpsol("own", "ipopt", problem.nlp, library_options(problem.options))
     n_g = problem.nlp["g"].numel()
@@ -120,6 +131,8 @@ def test_the_split_derivatives_are_casadis_own(three_uav):
         np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
     joint, _, _ = _agent0_at_step1(three_uav, shared=False)
     assert "hess_lag" not in joint.options
+    lbfgs, _, _ = _agent0_at_step1(replace(sc, **{"solver.hessian": "limited-memory"}), True)
+    assert "grad_f" in lbfgs.options and "hess_lag" not in lbfgs.options
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C")
