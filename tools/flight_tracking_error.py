@@ -16,7 +16,16 @@ errors are
 
 With ``--bank-time-constant`` tau_phi > 0 the prediction is the lagged step of
 :func:`nbo_casadi.kinematics.flown_step` from the FDM's flown bank (and the planners plan
-with that lag). Reported as p50, p99.9 and max over the steps of each air (calm, or
+with that lag); ``--speed-time-constant`` tau_V likewise for the airspeed. ``--step arc``
+measures a prediction the planner does not make: the same heading and speed, the position
+moved along the arc the step's turn flies instead of the explicit Euler chord,
+
+    omega = (theta' - theta) / T,   Vbar = (V + V') / 2,
+    p_hat = p + Vbar T sinc(omega T / 2) (cos, sin)(theta + omega T / 2) + d T,
+
+sinc(x) = sin(x) / x: the chord of a circular arc of length Vbar T that turns by omega T.
+
+Reported as p50, p99.9 and max over the steps of each air (calm, or
 ``--gust-std`` sigma
 Gauss-Markov gusts and a ``--wind`` mean wind flown as the FDM's wind). Scenes: the paper's
 two- and three-UAV scenes at the Aerosonde's speeds (Vmin 22 m/s, start 25 m/s) and the
@@ -55,12 +64,25 @@ def flown_scene(name: str, air: str, args) -> dict:
     data["steps"] = args.steps
     if args.bank_time_constant > 0:  # the kinematic model's bank lag, fed the flown bank
         data["uav"]["bank_time_constant"] = args.bank_time_constant
+    if args.speed_time_constant > 0:
+        data["uav"]["speed_time_constant"] = args.speed_time_constant
     if air == "gusts":
         data["wind"] = {"velocity": list(args.wind), "gust_std": args.gust_std}
     return data
 
 
-def step_errors(result) -> np.ndarray:
+def arc_position(state, pred, T: float, drift) -> np.ndarray:
+    """The position after a step along the arc (module docstring) from ``state`` to the
+    heading and speed of the Euler prediction ``pred``."""
+    turn = pred[3] - state[3]
+    half = 0.5 * turn
+    chord = 0.5 * (state[2] + pred[2]) * T * (math.sin(half) / half if abs(half) > 1e-12 else 1.0)
+    mid = state[3] + half
+    out = np.asarray(state[:2], float) + chord * np.array([math.cos(mid), math.sin(mid)])
+    return out if drift is None else out + np.asarray(drift, float) * T
+
+
+def step_errors(result, step: str = "euler") -> np.ndarray:
     """(steps x UAVs, 3): position [m], heading [deg], speed [m/s] errors of every step."""
     s, out = result.scenario, []
     steps = list(result.steps)
@@ -72,7 +94,10 @@ def step_errors(result) -> np.ndarray:
             control = rec["decisions"][i]["control"]
             bank = rec["flown_banks"][i] if "flown_banks" in rec else 0.0
             ref = rec["speed_refs"][i] if "speed_refs" in rec else None
-            pred, _, _ = flown_step(state, control, s, drift if any(drift) else None, bank, ref)
+            drift = drift if any(drift) else None
+            pred, _, _ = flown_step(state, control, s, drift, bank, ref)
+            if step == "arc":
+                pred[:2] = arc_position(state, pred, s.T, drift)
             dh = (nxt[i, 3] - pred[3] + math.pi) % (2 * math.pi) - math.pi
             out.append(
                 [
@@ -110,6 +135,13 @@ def main(argv=None) -> int:
         default=0.0,
         help="uav.bank_time_constant tau_phi [s] of the prediction (and the planners)",
     )
+    p.add_argument(
+        "--speed-time-constant",
+        type=float,
+        default=0.0,
+        help="uav.speed_time_constant tau_V [s] of the prediction (and the planners)",
+    )
+    p.add_argument("--step", default="euler", choices=["euler", "arc"], help="the prediction")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     report = {"args": {k: v for k, v in vars(args).items() if k != "json"}, "airs": {}}
@@ -122,7 +154,7 @@ def main(argv=None) -> int:
                     t0 = time.perf_counter()
                     r = run(sc, seed=seed)
                     wall += time.perf_counter() - t0
-                    errors.append(step_errors(r))
+                    errors.append(step_errors(r, args.step))
         e = np.concatenate(errors)
         T = 1.0
         q = quantiles(e)
