@@ -280,3 +280,23 @@ def test_flight_twin_pairs_a_flown_run_with_its_kinematic_twin(jsbsim, tmp_path)
     assert twin.steps[-1]["uavs"] == r["kinematic"].steps[-1]["uavs"]
     png = tool.plot(r["flown"], r["kinematic"], tmp_path / "twin.png", "t")
     assert png.stat().st_size > 0
+
+
+def test_the_tracking_tools_arc_step_is_the_circular_arc():
+    """The arc prediction of tools/flight_tracking_error.py: a constant turn rate omega at
+    speed V ends on the circle of radius V / omega, (R sin(omega T), R (1 - cos(omega T)))
+    from the start heading along x, moved by the drift; with no turn, the straight step."""
+    from .conftest import load_tool
+
+    tool = load_tool("flight_tracking_error")
+    V, T = 25.0, 1.0
+    for omega in (0.39, -0.2, 1e-15):
+        state = np.array([10.0, -5.0, V, 0.0])
+        pred = np.array([0.0, 0.0, V, omega * T])
+        got = tool.arc_position(state, pred, T, np.array([1.0, 2.0]))
+        if abs(omega) > 1e-9:
+            R = V / omega
+            want = [10.0 + R * math.sin(omega * T), -5.0 + R * (1 - math.cos(omega * T))]
+        else:
+            want = [10.0 + V * T, -5.0]
+        np.testing.assert_allclose(got, np.array(want) + [1.0, 2.0], rtol=1e-12, atol=1e-9)
