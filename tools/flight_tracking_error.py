@@ -71,6 +71,27 @@ def flown_scene(name: str, air: str, args) -> dict:
     return data
 
 
+def stress_scenarios(args, air: str) -> list:
+    """The first ``args.stress`` stress scenes under each policy, flown on JSBSim as the
+    stress tool's flown family flies them (nominal margins), with the air's wind and gusts
+    and the prediction's lags."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    import stress_separation as stress
+
+    keys = stress.flown_keys("nominal")
+    if args.bank_time_constant > 0:
+        keys["uav.bank_time_constant"] = args.bank_time_constant
+    if args.speed_time_constant > 0:
+        keys["uav.speed_time_constant"] = args.speed_time_constant
+    if air == "gusts":
+        keys.update({"wind.velocity": list(args.wind), "wind.gust_std": args.gust_std})
+    return [
+        stress.scene_scenario(name, stress.flown_spec(spec), policy, 12, 4, keys)
+        for name, spec in stress.stress_scenes(args.stress, max_uavs=4)
+        for policy in args.policies
+    ]
+
+
 def arc_position(state, pred, T: float, drift) -> np.ndarray:
     """The position after a step along the arc (module docstring) from ``state`` to the
     heading and speed of the Euler prediction ``pred``."""
@@ -122,7 +143,7 @@ def quantiles(e: np.ndarray) -> dict:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenes", nargs="+", default=list(SCENES))
+    p.add_argument("--scenes", nargs="*", default=list(SCENES), help="none: --stress alone")
     p.add_argument("--policies", nargs="+", default=["nbo", "greedy"])
     p.add_argument("--airs", nargs="+", default=["calm", "gusts"], choices=["calm", "gusts"])
     p.add_argument("--steps", type=int, default=40)
@@ -142,6 +163,13 @@ def main(argv=None) -> int:
         help="uav.speed_time_constant tau_V [s] of the prediction (and the planners)",
     )
     p.add_argument("--step", default="euler", choices=["euler", "arc"], help="the prediction")
+    p.add_argument(
+        "--stress",
+        type=int,
+        default=0,
+        help="also the first K scenes of tools/stress_separation.py's stress set (2-4 UAVs, "
+        "flown as its flown family with the nominal margins, 12 steps, H = 4), one run each",
+    )
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     report = {"args": {k: v for k, v in vars(args).items() if k != "json"}, "airs": {}}
@@ -155,6 +183,12 @@ def main(argv=None) -> int:
                     r = run(sc, seed=seed)
                     wall += time.perf_counter() - t0
                     errors.append(step_errors(r, args.step))
+        if args.stress:
+            for sc in stress_scenarios(args, air):
+                t0 = time.perf_counter()
+                r = run(sc)
+                wall += time.perf_counter() - t0
+                errors.append(step_errors(r, args.step))
         e = np.concatenate(errors)
         T = 1.0
         q = quantiles(e)
