@@ -1079,9 +1079,9 @@ def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
     The block's gradient and 2H x 2H Hessian are one function mapped over the targets (a
     loop in the generated code), where CasADi's own derivatives of the SX graph call the
     block's derivative once per target and planned coordinate, each call copying every
-    input: at 64 targets that was 768 calls and nine tenths of the Hessian's C."""
+    input (docs/performance.md has the sizes)."""
     x, p, g = nlp["x"], nlp["p"], nlp["g"]
-    own_at = next(i for i, a in enumerate(block.args) if a.shape == block.own.shape)
+    own_at = next(i for i, v in enumerate(block.inputs) if v is block.own)
     if any(ca.depends_on(a, x) for i, a in enumerate(block.args) if i != own_at):
         return {}
     S = ca.jacobian(ca.vec(block.args[own_at]), x)

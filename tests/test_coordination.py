@@ -135,6 +135,17 @@ def test_the_split_derivatives_are_casadis_own(three_uav, keys):
     assert "grad_f" in lbfgs.options and "hess_lag" not in lbfgs.options
 
 
+def test_the_split_applies_whatever_the_shapes_of_the_other_inputs():
+    """With 6 targets and L = 1 the targets' history input has the own path's shape (2 x 6):
+    the split still finds the own path (it fell back to CasADi's derivatives by shape)."""
+    from nbo_casadi.teams import team_scenario
+
+    sc = team_scenario(6, 6, {"steps": 3, "planner.coordination": "shared"})
+    st = ProblemStructure(6, 6, sc.horizon, sc.history, own_sensor_only=True, shared_plans=True)
+    assert sc.history * 6 == sc.horizon == 6
+    assert {"grad_f", "hess_lag"} <= set(build_problem(sc, st).options)
+
+
 @pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C")
 def test_the_split_derivatives_compile_into_one_library_and_solve_alike(three_uav, tmp_path):
     """The shared-plan NLP's C is two sources (its own functions, the given derivatives)
