@@ -414,7 +414,7 @@ def _split_objective_map(problem: NBOProblem, n: int) -> ca.Function:
 
 # candidates evaluated per call of J's map: batches are cut into chunks of at most this many
 # columns, each padded to a power of two, so a problem needs at most log2(SCORE_CHUNK) + 1
-# maps (creating one at 64 x 64 took a second, and each holds its batch's work memory)
+# maps (each is slow to create for a large J and holds its batch's work memory)
 SCORE_CHUNK = 64
 
 
