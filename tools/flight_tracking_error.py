@@ -54,7 +54,20 @@ from nbo_casadi.simulation import run  # noqa: E402
 SCENES = ("two_uav.yaml", "three_uav.yaml", "two_uav_far_start.yaml")
 
 
-def flown_scene(name: str, air: str, args) -> dict:
+def prediction_keys(args, air: str) -> dict:
+    """The dotted keys of the prediction's lags (the kinematic model's, fed the flown bank
+    and speed reference; the planners plan with them) and of the air's wind and gusts."""
+    keys = {}
+    if args.bank_time_constant > 0:
+        keys["uav.bank_time_constant"] = args.bank_time_constant
+    if args.speed_time_constant > 0:
+        keys["uav.speed_time_constant"] = args.speed_time_constant
+    if air == "gusts":
+        keys.update({"wind.velocity": list(args.wind), "wind.gust_std": args.gust_std})
+    return keys
+
+
+def flown_scene(name: str, args) -> dict:
     """The scene's YAML mapping flown on JSBSim at the Aerosonde's speeds."""
     data = yaml.safe_load((ROOT / "scenarios" / name).read_text())
     data["uav"]["speed_min"], data["uav"]["speed_max"] = 22.0, 30.0
@@ -62,34 +75,32 @@ def flown_scene(name: str, air: str, args) -> dict:
         u["speed"] = min(max(u["speed"], 25.0), 30.0)
     data["world"] = {"dynamics": "jsbsim", "aircraft": "aerosonde"}
     data["steps"] = args.steps
-    if args.bank_time_constant > 0:  # the kinematic model's bank lag, fed the flown bank
-        data["uav"]["bank_time_constant"] = args.bank_time_constant
-    if args.speed_time_constant > 0:
-        data["uav"]["speed_time_constant"] = args.speed_time_constant
-    if air == "gusts":
-        data["wind"] = {"velocity": list(args.wind), "gust_std": args.gust_std}
     return data
 
 
-def stress_scenarios(args, air: str) -> list:
-    """The first ``args.stress`` stress scenes under each policy, flown on JSBSim as the
-    stress tool's flown family flies them (nominal margins), with the air's wind and gusts
-    and the prediction's lags."""
-    sys.path.insert(0, str(ROOT / "tools"))
-    import stress_separation as stress
-
-    keys = stress.flown_keys("nominal")
-    if args.bank_time_constant > 0:
-        keys["uav.bank_time_constant"] = args.bank_time_constant
-    if args.speed_time_constant > 0:
-        keys["uav.speed_time_constant"] = args.speed_time_constant
-    if air == "gusts":
-        keys.update({"wind.velocity": list(args.wind), "wind.gust_std": args.gust_std})
-    return [
-        stress.scene_scenario(name, stress.flown_spec(spec), policy, 12, 4, keys)
-        for name, spec in stress.stress_scenes(args.stress, max_uavs=4)
+def scenarios(args, air: str) -> list:
+    """(scenario, seed) of every run of the air: each scene under each policy and seed,
+    then the first ``args.stress`` stress scenes under each policy (seed None: the
+    scenario's), flown on JSBSim as the stress tool's flown family flies them (nominal
+    margins); all with :func:`prediction_keys`."""
+    keys = prediction_keys(args, air)
+    runs = [
+        (parse_scenario(flown_scene(name, args), name, {"policy": policy, **keys}), seed)
+        for name in args.scenes
         for policy in args.policies
+        for seed in range(args.seeds)
     ]
+    if args.stress:
+        sys.path.insert(0, str(ROOT / "tools"))
+        import stress_separation as stress
+
+        flown = {**stress.flown_keys("nominal"), **keys}
+        runs += [
+            (stress.scene_scenario(name, stress.flown_spec(spec), policy, 12, 4, flown), None)
+            for name, spec in stress.stress_scenes(args.stress, max_uavs=4)
+            for policy in args.policies
+        ]
+    return runs
 
 
 def arc_position(state, pred, T: float, drift) -> np.ndarray:
@@ -175,20 +186,11 @@ def main(argv=None) -> int:
     report = {"args": {k: v for k, v in vars(args).items() if k != "json"}, "airs": {}}
     for air in args.airs:
         errors, wall = [], 0.0
-        for name in args.scenes:
-            for policy in args.policies:
-                for seed in range(args.seeds):
-                    sc = parse_scenario(flown_scene(name, air, args), name, {"policy": policy})
-                    t0 = time.perf_counter()
-                    r = run(sc, seed=seed)
-                    wall += time.perf_counter() - t0
-                    errors.append(step_errors(r, args.step))
-        if args.stress:
-            for sc in stress_scenarios(args, air):
-                t0 = time.perf_counter()
-                r = run(sc)
-                wall += time.perf_counter() - t0
-                errors.append(step_errors(r, args.step))
+        for sc, seed in scenarios(args, air):
+            t0 = time.perf_counter()
+            r = run(sc, seed=seed)
+            wall += time.perf_counter() - t0
+            errors.append(step_errors(r, args.step))
         e = np.concatenate(errors)
         T = 1.0
         q = quantiles(e)
