@@ -29,7 +29,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .compile import LazySolver, instructions
+from .compile import LazySolver, instructions, library_options
 from .kinematics import CONTROL_SIZE, STATE_SIZE
 from .nbo import NBOProblem, SolveResult, WarmStart
 from .network import pair_index, shortest_path
@@ -280,7 +280,8 @@ def solver_code(problem: NBOProblem) -> str:
 
 
 def ipopt_options(problem: NBOProblem) -> dict:
-    given = {k: v for k, v in problem.options.items() if isinstance(v, ca.Function)}
+    kept = library_options(problem.options)  # the given derivative functions left out
+    given = [k for k in problem.options if k not in kept]
     derivatives = "derivatives from CasADi's SX expression graphs"
     if given:  # the shared-plan frame's split derivatives (nbo.split_derivatives)
         derivatives += ", the " + " and ".join(given) + " split at the mapped target block"

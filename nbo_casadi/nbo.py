@@ -1087,7 +1087,7 @@ def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
     S = ca.jacobian(ca.vec(block.args[own_at]), x)
     if ca.depends_on(S, x):
         return {}
-    S = ca.DM(ca.Function("nbo_own_selection", [], [S])()["o0"])
+    S = ca.evalf(S)
     o = ca.vec(block.own)
     hess_c, grad_c = ca.hessian(block.cost, o)
     # empty inputs (no history, no delay) left out: mapped, CasADi's C copies them from null
