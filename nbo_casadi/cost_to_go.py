@@ -39,17 +39,26 @@ DISTANCE_EPS = 1.0  # m: keeps the target-to-UAV distance smooth at 0
 SOFTMIN_POWER = 8  # k of the soft minimum over UAVs: within 2^(-1/k) = 0.917 of the min for N = 2
 
 
-def travel_steps(target_xy, uav_xys, speed_max: float, T: float, counted=None):
-    """n_m: soft-minimum over UAVs of the distance to the target, in steps of Vmax T.
-
-    ``counted`` (one 0/1 weight per UAV, numbers or symbols) restricts the minimum to some
-    UAVs (the ``own`` mode: the sensors the plan books); default every UAV."""
+def travel_inverse_sum(target_xy, uav_xys, speed_max: float, T: float, counted=None, start=0):
+    """start + sum_j n_j^-k over the UAVs (n_j = d(p_j, xi_m) / (Vmax T)): the soft
+    minimum's inner sum. Numbers (numpy arrays: many targets at once) or symbols."""
     m = ops(target_xy, *uav_xys)
-    inv = 0
+    inv = start
     for j, u in enumerate(uav_xys):
         dx, dy = target_xy[0] - u[0], target_xy[1] - u[1]
         n_j = m.sqrt(dx * dx + dy * dy + DISTANCE_EPS**2) / (speed_max * T)
         inv = inv + (1 if counted is None else counted[j]) * n_j ** (-SOFTMIN_POWER)
+    return inv
+
+
+def travel_steps(target_xy, uav_xys, speed_max: float, T: float, counted=None, fixed_inverse=0):
+    """n_m: soft-minimum over UAVs of the distance to the target, in steps of Vmax T.
+
+    ``counted`` (one 0/1 weight per UAV, numbers or symbols) restricts the minimum to some
+    UAVs (the ``own`` mode: the sensors the plan books); default every UAV.
+    ``fixed_inverse``: the inner sum of UAVs counted elsewhere (:func:`travel_inverse_sum`
+    of UAVs whose positions are parameters, computed once per solve)."""
+    inv = travel_inverse_sum(target_xy, uav_xys, speed_max, T, counted, start=fixed_inverse)
     return inv ** (-1.0 / SOFTMIN_POWER)
 
 
@@ -68,8 +77,17 @@ def predicted_trace_sum(P, n, T: float, q_tilde: float):
 
 
 def travel_ectg(
-    P, target_xy, uav_xys, speed_max: float, T: float, q_tilde: float, weight, counted=None
+    P,
+    target_xy,
+    uav_xys,
+    speed_max: float,
+    T: float,
+    q_tilde: float,
+    weight,
+    counted=None,
+    fixed_inverse=0,
 ):
-    """ECTG_m of one target (module docstring): numbers or CasADi symbols."""
-    n = travel_steps(target_xy, uav_xys, speed_max, T, counted)
+    """ECTG_m of one target (module docstring): numbers or CasADi symbols;
+    ``fixed_inverse`` as in :func:`travel_steps`."""
+    n = travel_steps(target_xy, uav_xys, speed_max, T, counted, fixed_inverse)
     return weight * predicted_trace_sum(P, n, T, q_tilde)

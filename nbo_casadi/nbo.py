@@ -65,7 +65,7 @@ import casadi as ca
 import numpy as np
 
 from .compile import LazySolver, SolverVariant, compile_enabled
-from .cost_to_go import travel_ectg
+from .cost_to_go import travel_ectg, travel_inverse_sum
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
 from .network import pair_index, path_links, relay_paths
 from .scenario import KEYS, LIFTED_FROM_SENSOR_PAIRS, Scenario
@@ -489,7 +489,23 @@ class NBOProblem:
                 raise ValueError("a shared-plan problem needs PlanInputs.other_plans")
             if name in values:
                 p[a:b] = np.ravel(values[name], order="F")
+        if "fixed_ectg" in self.p_groups:
+            a, b = self.p_groups["fixed_ectg"]
+            p[a:b] = self._fixed_ectg(p)
         return p
+
+    def _fixed_ectg(self, p: np.ndarray) -> np.ndarray:
+        """(M,) the shared-plan frame's :func:`travel_inverse_sum` per target over the UAVs
+        flying broadcast plans, at node H: their planned positions (in p) against the target's
+        nominal position F^H xi0 (``fixed_ectg``, the cost-to-go's soft minimum of them)."""
+        s, sc = self.structure, self.scenario
+        a, b = self.p_groups["xi0"]
+        xi = np.asarray(p[a:b], float).reshape(s.n_targets, 4).T
+        F, _ = cv_model(sc.T, sc.q_tilde)
+        for _ in range(s.horizon):
+            xi = F @ xi
+        ends = self.positions(np.zeros(self.n_x), p)[s.horizon, s.n_planned :]
+        return travel_inverse_sum(xi[0:2], list(ends), sc.v_max, sc.T)
 
     @property
     def n_p(self) -> int:
@@ -749,16 +765,22 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     if sc.booked_share < 1.0:
         P["keep"] = ca.SX.sym("keep")
     booked_in_stages = max(H - delay, 0)  # messages of plan steps 0 .. this - 1
+    # the shared-plan frame's cost-to-go: the soft minimum's inner sum over the UAVs flying
+    # broadcast plans is a parameter per target (PlanInputs -> "fixed_ectg", M N of them)
+    if _mapped(sc, st) and n_fixed > 0 and sc.ectg == "team":
+        P["fixed_ectg"] = ca.SX.sym("fixed_ectg", M)
 
     sensors = [0] if st.own_sensor_only else list(range(N))  # the booked sensors
 
     def target_terms(
-        xi0, P0, hist_xy, sensor_xy, sense, sel_pos, weights, keep, ends, counted, lift, m
-    ):
+        xi0, P0, hist_xy, sensor_xy, sense, sel_pos, weights, keep, ends, counted, lift, m,
+        fixed_inverse=0,
+    ):  # fmt: skip
         """One target's stage traces Tr P+_{m,k+1} (k = 0..H-1) and cost-to-go: ``hist_xy(n)``
         its filtered position at history step n < 0, ``sensor_xy(j, n)`` booked sensor j's
         position at node n, ``sel_pos`` each step's message-sender position, ``ends`` the
-        UAVs counted by the cost-to-go at node H."""
+        UAVs counted by the cost-to-go at node H (and ``fixed_inverse`` the soft minimum's
+        inner sum of those counted as parameters, :func:`travel_steps`)."""
         xi = [xi0]
         for _ in range(H):
             xi.append(ca.mtimes(F, xi[-1]))
@@ -797,8 +819,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             for sent in range(booked_in_stages, H):  # arriving after the horizon
                 Pm = message(Pm, sent, f"P[{m}].late_message[{sent}]")
             ectg = travel_ectg(
-                Pm, xi[H][0:2], ends, sc.v_max, sc.T, sc.q_tilde, sc.ectg_weight, counted
-            )
+                Pm, xi[H][0:2], ends, sc.v_max, sc.T, sc.q_tilde, sc.ectg_weight, counted,
+                fixed_inverse,
+            )  # fmt: skip
         return traces, ectg
 
     n_sel = H if sc.ectg != "none" else booked_in_stages  # plan steps whose message is booked
@@ -844,6 +867,10 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         def symmetric(value, name):
             return _unvech(_vech(value), value.shape)
 
+        # the cost-to-go's other UAVs: the planned ones (planner.neighbours) at node H are
+        # inputs of the block; those flying broadcast plans enter as one parameter sum
+        fixed_inverse = "fixed_ectg" in P
+        others = [] if sc.ectg == "none" else ends[1:n_planned] if fixed_inverse else ends[1:]
         b = {
             "xi0": ca.SX.sym("xi0", 4),
             "P0": ca.SX.sym("P0", 16),
@@ -853,15 +880,16 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             "sel": ca.SX.sym("sel", 2, n_sel),
             "w": ca.SX.sym("w", L + 1, H),  # each step's booked weight per lag
             "keep": ca.SX.sym("keep", 1 if keep is not None else 0),
-            "ends": ca.SX.sym("ends", 2, len(ends) - 1),  # the other UAVs' at node H
+            "ends": ca.SX.sym("ends", 2, len(others)),  # the other UAVs' at node H
+            "fixed": ca.SX.sym("fixed", 1 if fixed_inverse else 0),
         }
         t, e = target_terms(
             b["xi0"], b["P0"], lambda n: b["hist"][:, L + n], lambda j, n: b["own"][:, n - 1],
             b["sense"], [b["sel"][:, k] for k in range(n_sel)],
             [ca.reshape(b["w"][:, k], 1, L + 1) for k in range(H)],
             b["keep"] if keep is not None else None,
-            [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(ends) - 1)], None,
-            symmetric, 0,
+            [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(others))], None,
+            symmetric, 0, b["fixed"] if fixed_inverse else 0,
         )  # fmt: skip
         block = ca.Function(
             "nbo_target", list(b.values()), [ca.vertcat(*t), e], list(b), ["trace", "ectg"],
@@ -879,7 +907,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             ca.horzcat(*sel_pos) if sel_pos else ca.SX(2, 0),
             ca.horzcat(*[ca.sum1(w).T for w in weights]),
             keep if keep is not None else ca.SX(0, 1),
-            ca.horzcat(*ends[1:]) if len(ends) > 1 else ca.SX(2, 0),
+            ca.horzcat(*others) if others else ca.SX(2, 0),
+            P["fixed_ectg"].T if fixed_inverse else ca.SX(0, 1),
         ]  # fmt: skip
         cost = ca.sum1(ca.vertcat(*t)) + (e if sc.ectg != "none" else 0)
         targets.append(TargetBlock(list(b.values()), b["own"], cost, args, M))

@@ -75,8 +75,10 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
     x = mapped.rollout(inputs.uav_states, rng.uniform(-0.5, 0.5, (1, sc.horizon, 2)))
     positions = mapped.positions(x, mapped.pack_params(inputs, CommParams.none(st)))
     comm = encode_comm(st, 0, ((1, 1), None, (2, 1)) * 2, positions, sc.comm_range)
-    p = mapped.pack_params(inputs, comm)
-    a, b = mapped.terms(x, p), unrolled.terms(x, p)
+    # the mapped NLP takes the broadcast plans' cost-to-go sum as a parameter of its own
+    p, pu = mapped.pack_params(inputs, comm), unrolled.pack_params(inputs, comm)
+    assert "fixed_ectg" in mapped.p_groups and "fixed_ectg" not in unrolled.p_groups
+    a, b = mapped.terms(x, p), unrolled.terms(x, pu)
     for name in ("trace", "comm", "ectg"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-9)
     ga, gb = (
@@ -84,7 +86,7 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
         for q in (mapped, unrolled)
     )
     xn = mapped.nlp_x0(x, p)
-    np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, p)), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, pu)), rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ from nbo_casadi.cost_to_go import (
     SOFTMIN_POWER,
     predicted_trace_sum,
     travel_ectg,
+    travel_inverse_sum,
     travel_steps,
 )
 from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
@@ -50,6 +51,22 @@ def test_travel_steps_soft_minimum():
     assert n == pytest.approx((n_near**-8 + n_far**-8) ** (-1 / 8), rel=1e-14)
     assert 0.99 * n_near < n <= n_near  # a far UAV barely matters
     assert travel_steps(target, [near], 30.0, 1.0) == pytest.approx(n_near, rel=1e-14)
+
+
+def test_travel_inverse_sum_splits_the_soft_minimum():
+    # the inner sum of some UAVs given as a number (the shared-plan frame's parameter,
+    # vectorised over targets) leaves the soft minimum over all of them unchanged
+    rng = np.random.default_rng(7)
+    targets = rng.uniform(-500, 500, (2, 5))  # five targets, one call
+    uavs = [rng.uniform(-800, 800, 2) for _ in range(4)]
+    fixed = travel_inverse_sum(targets, uavs[1:], 25.0, 1.0)
+    assert fixed.shape == (5,)
+    for m in range(5):
+        whole = travel_steps(targets[:, m], uavs, 25.0, 1.0)
+        split = travel_steps(targets[:, m], uavs[:1], 25.0, 1.0, fixed_inverse=fixed[m])
+        assert split == pytest.approx(whole, rel=1e-14)
+        n_j = [np.sqrt(np.sum((targets[:, m] - u) ** 2) + DISTANCE_EPS**2) / 25.0 for u in uavs[1:]]
+        assert fixed[m] == pytest.approx(sum(n**-SOFTMIN_POWER for n in n_j), rel=1e-13)
 
 
 def test_travel_ectg_gradient_matches_finite_differences():
