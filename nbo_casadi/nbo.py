@@ -323,6 +323,11 @@ class NBOProblem:
     separation_fn: ca.Function | None = None
     # the same NLP under WARM_START_OPTIONS (None with solver.warm_start false)
     warm_solver: ca.Function | None = None
+    # the shared-plan frame's belief cost of the booked messages' arguments m, m at (x, p),
+    # and the plan step of each entry of m (:func:`message_belief`; None without the block)
+    message_belief: ca.Function | None = None
+    message_args: ca.Function | None = None
+    message_steps: np.ndarray | None = None
     # (inputs, p of those inputs without comm): pack_params' cache of its last inputs
     _inputs_packed: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -911,7 +916,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             P["fixed_ectg"].T if fixed_inverse else ca.SX(0, 1),
         ]  # fmt: skip
         cost = ca.sum1(ca.vertcat(*t)) + (e if sc.ectg != "none" else 0)
-        targets.append(TargetBlock(list(b.values()), b["own"], cost, args, M))
+        messages = (list(b).index("sel"), list(b).index("w"))
+        targets.append(TargetBlock(list(b.values()), b["own"], cost, args, M, mapped, messages))
         trace, ectg = mapped(*args)
         return trace.T, ectg.T
 
@@ -1043,6 +1049,13 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     )
     objective = ca.Function("nbo_J", [x, p], [f], ["x", "p"], ["J"])
     lifted_value = ca.Function("nbo_lifted_value", [x, p], [z_value], ["x", "p"], ["z"])
+    beliefs = {}
+    if targets:  # the comm search's scoring of messages on a fixed trajectory
+        beliefs["message_belief"], beliefs["message_args"] = message_belief(x, p, targets[0])
+        n_sel_steps = targets[0].args[targets[0].messages[0]].shape[1]
+        beliefs["message_steps"] = np.concatenate(
+            [np.repeat(np.arange(n_sel_steps), 2), np.repeat(np.arange(H), L + 1)]
+        )
     node_pos = ca.Function(
         "nbo_node_positions",
         [x, p],
@@ -1077,6 +1090,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         if sep.rows.numel()
         else None,
         warm_solver,
+        **beliefs,
     )
 
 
@@ -1092,6 +1106,27 @@ class TargetBlock:
     cost: ca.SX
     args: list
     n_targets: int
+    mapped: ca.Function  # the block mapped over the targets, as the NLP calls it
+    messages: tuple[int, int]  # where the booked messages' sender positions and lag weights are
+
+
+def message_belief(x: ca.SX, p: ca.SX, block: TargetBlock) -> tuple[ca.Function, ca.Function]:
+    """The belief cost of the shared-plan frame as a function of the booked messages'
+    arguments: (x, p, m) -> sum_k sum_m Tr P+_{m,k+1} + sum_m ECTG_m, with m = [vec(sel);
+    vec(w)] (each step's sender position, each step's weight per lag) in place of the
+    values the comm parameters give them; and (x, p) -> m, those values. J's belief at
+    (x, p) is the first at (x, p, m(x, p)), term by term in J's order."""
+    sel, w = (block.args[i] for i in block.messages)
+    m = ca.SX.sym("m", sel.numel() + w.numel())
+    args = list(block.args)
+    args[block.messages[0]] = ca.reshape(m[: sel.numel()], sel.shape)
+    args[block.messages[1]] = ca.reshape(m[sel.numel() :], w.shape)
+    trace, ectg = block.mapped(*args)
+    belief = ca.sum2(ca.sum1(trace.T)) + ca.sum1(ectg.T)
+    return (
+        ca.Function("nbo_message_belief", [x, p, m], [belief], ["x", "p", "m"], ["belief"]),
+        ca.Function("nbo_message_args", [x, p], [ca.vertcat(ca.vec(sel), ca.vec(w))]),
+    )
 
 
 def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:

@@ -364,12 +364,22 @@ def _objective(problem: NBOProblem) -> _Objective:
     return _Objective(problem, compiled, pending=info if info.pending else None)
 
 
-def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
-    """J(x, p) evaluated for n parameter columns at one x (CasADi ``map``), cached; while
-    J's compiled code is being built, the SX function, looked at again every POLL_SECONDS."""
-    entry = _OBJECTIVES.get(id(problem))
+def _message_belief(problem: NBOProblem) -> _Objective:
+    """The shared-plan frame's belief cost of message arguments (:attr:`NBOProblem.
+    message_belief`), compiled alone like a separated NLP's J."""
+    compiled, info = compiled_function(problem.message_belief, background=background_allowed())
+    return _Objective(problem, compiled, pending=info if info.pending else None)
+
+
+_MESSAGE_BELIEFS: dict[int, _Objective] = {}
+
+
+def _polled(table: dict[int, _Objective], problem: NBOProblem, make) -> _Objective:
+    """``table``'s entry for ``problem`` (made by ``make`` on first use); while its compiled
+    code is being built, the SX function, looked at again every POLL_SECONDS."""
+    entry = table.get(id(problem))
     if entry is None or entry.problem is not problem:
-        entry = _OBJECTIVES[id(problem)] = _objective(problem)
+        entry = table[id(problem)] = make(problem)
         entry.next_poll = time.monotonic() + POLL_SECONDS
     elif (entry.pending or entry.waits_for_solver) and time.monotonic() >= entry.next_poll:
         entry.next_poll = time.monotonic() + POLL_SECONDS
@@ -387,29 +397,26 @@ def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
                 entry.fn, entry.maps = loaded, {}
             if not entry.pending.pending:
                 entry.pending = None
+    return entry
+
+
+def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
+    """J(x, p) evaluated for n parameter columns at one x (CasADi ``map``), cached; while
+    J's compiled code is being built, the SX function."""
+    entry = _polled(_OBJECTIVES, problem, _objective)
     if n not in entry.maps:
         entry.maps[n] = entry.fn.map(n)
     return entry.maps[n]
 
 
-def _split_objective_map(problem: NBOProblem, n: int) -> ca.Function:
-    """(x, p, comm_w columns (n_w, n)) -> J(x, p with each column as its comm_w), n at once
-    with x and p passed once (the shared-plan scorer: :class:`SequenceScorer`); on the same
-    J as :func:`_objective_map`, compiled once it is there."""
-    _objective_map(problem, 1)  # the entry, polled for its compiled J
-    entry = _OBJECTIVES[id(problem)]
-    key = ("split", n)
-    if key not in entry.maps:
-        a, b = problem.p_groups["comm_w"]
-        x, p, w = (
-            ca.MX.sym(name, size)
-            for name, size in (("x", problem.n_x), ("p", problem.n_p), ("w", b - a))
-        )
-        J = entry.fn(x, ca.vertcat(p[:a], w, p[b:]))
-        J = J[0] if isinstance(J, (list, tuple)) else J
-        fn = ca.Function("nbo_J_comm_w", [x, p, w], [J])
-        entry.maps[key] = fn.map("nbo_J_comm_w_map", "serial", n, [0, 1], [])
-    return entry.maps[key]
+def _message_belief_map(problem: NBOProblem, n: int) -> ca.Function:
+    """(x, p, message columns (n_msg, n)) -> the belief cost of each column's messages
+    (:attr:`NBOProblem.message_belief`), n at once with x and p passed once (the
+    shared-plan scorer: :class:`SequenceScorer`)."""
+    entry = _polled(_MESSAGE_BELIEFS, problem, _message_belief)
+    if n not in entry.maps:
+        entry.maps[n] = entry.fn.map("nbo_message_belief_map", "serial", n, [0, 1], [])
+    return entry.maps[n]
 
 
 # candidates evaluated per call of J's map: batches are cut into chunks of at most this many
@@ -444,11 +451,14 @@ class SequenceScorer:
     penalty (:func:`true_cost`) is the same for every sequence and is added once.
 
     In the shared-plan frame (``ProblemStructure.shared_plans``, where N and with it the
-    relay links ``link_use`` grow large) a sequence's J is split as J = J(x, p with the
-    sequence's ``comm_w`` only) + sum_k c_k(option_k): the comm cost c_k of each single
-    decision at the fixed trajectory (J's comm term is a sum over steps, each set by that
-    step's decision alone), evaluated once per option; a batch then varies only ``comm_w``,
-    the rest of p passed once."""
+    relay links ``link_use`` grow large) a sequence's J is split as J = B(x, p, m) + sum_k
+    c_k(option_k): B the belief cost of the targets' mapped block given the booked
+    messages' arguments m (each step's sender position and lag weights,
+    :attr:`NBOProblem.message_belief`: J's traces and cost-to-go exactly), and c_k the comm
+    cost of each single decision at the fixed trajectory (J's comm term is a sum over steps,
+    each set by that step's decision alone), evaluated once per option. Option o of step k
+    sets only step k's entries of m, so m(sequence) = m0 + sum_k delta_k[option_k] too; a
+    batch varies only m, x and p passed once."""
 
     def __init__(
         self,
@@ -475,10 +485,13 @@ class SequenceScorer:
         # elsewhere), so option o of every step is encoded at once and split by step.
         self.offset = np.cumsum([0] + [len(opts) for opts in self.options[:-1]])
         n_options = sum(len(opts) for opts in self.options)
-        #: the shared-plan split (class docstring): delta over comm_w alone, comm costs apart
-        self.split = st.shared_plans
-        rows = slice(*problem.p_groups["comm_w"]) if self.split else slice(None)
-        self.delta = np.zeros((len(self.base[rows]), n_options))
+        #: the shared-plan split (class docstring): delta over the message arguments m,
+        #: comm costs apart
+        self.split = problem.message_belief is not None
+        if self.split:
+            self.base_messages = self._messages(self.base)
+            step_of_message = problem.message_steps
+        self.delta = np.zeros((len(self.base_messages if self.split else self.base), n_options))
         self.comm_cost = np.zeros(n_options)
         steps = np.arange(1.0, H + 1.0)
         marker = CommParams(
@@ -491,16 +504,22 @@ class SequenceScorer:
             at_o = tuple(opts[o] if o < len(opts) else None for opts in self.options)
             comm = encode_comm(st, agent, at_o, positions, sc.comm_range, paths)
             p_o = problem.pack_params(inputs, comm)
-            delta = (p_o - self.base)[rows]
-            if self.split:  # c_k of option o at every step k at once
+            if self.split:  # m and c_k of option o at every step k at once
+                delta, steps_of = self._messages(p_o) - self.base_messages, step_of_message
                 step_comm = problem.comm_costs(self.x, p_o, positions)
+            else:
+                delta, steps_of = p_o - self.base, step_of
             for k, opts in enumerate(self.options):
                 if o < len(opts):
-                    self.delta[:, self.offset[k] + o] = np.where(step_of[rows] == k, delta, 0.0)
+                    self.delta[:, self.offset[k] + o] = np.where(steps_of == k, delta, 0.0)
                     if self.split:
                         self.comm_cost[self.offset[k] + o] = step_comm[k]
         self.n_evaluated = 0
         self.seen: dict[tuple[int, ...], float] = {}
+
+    def _messages(self, p: np.ndarray) -> np.ndarray:
+        """The message arguments m of parameters p at the fixed trajectory."""
+        return np.asarray(self.problem.message_args(self.x, p), float).ravel()
 
     def params(self, batch: Sequence[Sequence[int]]) -> np.ndarray:
         """Parameter columns (n_p, len(batch)) of a batch of sequences."""
@@ -515,10 +534,10 @@ class SequenceScorer:
         todo = [i for i in dict.fromkeys(batch) if i not in self.seen]
         if todo and self.split:
             columns = np.asarray(todo, int).T + self.offset[:, None]  # (H, n)
-            weights = self.delta[:, columns].sum(axis=1)
+            messages = self.base_messages[:, None] + self.delta[:, columns].sum(axis=1)
             self.n_evaluated += len(todo)
             belief = _in_chunks(
-                lambda n: _split_objective_map(self.problem, n), (self.x, self.base), weights
+                lambda n: _message_belief_map(self.problem, n), (self.x, self.base), messages
             )
             costs = belief + self.comm_cost[columns].sum(axis=0)
             costs += self.penalty

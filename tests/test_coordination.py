@@ -63,6 +63,7 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
     monkeypatch.setattr(nbo, "_mapped", lambda scenario, structure: False)
     unrolled = nbo._build(nbo._model_only(sc), st)
     assert nbo._mapped.__name__ == "<lambda>"  # (the patch held for the second build)
+    monkeypatch.undo()  # the run below builds (and caches) its own problems
     rng = np.random.default_rng(3)
     state = start(sc)
     sense_and_track(state)
@@ -374,8 +375,8 @@ def _agent0_at_step1(sc, shared: bool):
 
 
 def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
-    """The shared-plan scorer's J (comm_w varied alone, each decision's comm cost added)
-    is the true cost of each sequence at the fixed trajectory."""
+    """The shared-plan scorer's belief (the messages' arguments varied alone, each
+    decision's comm cost added) is the true cost of each sequence at the fixed trajectory."""
     from nbo_casadi.search import SequenceScorer, true_cost
 
     sc = _shared(replace(three_uav, **{"planner.beta": 30.0}))
