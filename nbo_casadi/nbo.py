@@ -323,10 +323,11 @@ class NBOProblem:
     separation_fn: ca.Function | None = None
     # the same NLP under WARM_START_OPTIONS (None with solver.warm_start false)
     warm_solver: ca.Function | None = None
-    # the shared-plan frame's belief cost of the booked messages' arguments m, m at (x, p),
-    # and the plan step of each entry of m (:func:`message_belief`; None without the block)
+    # the shared-plan frame's belief cost of the booked messages' arguments m, dm / d comm_w
+    # at (x, p), and the plan step of each entry of m (:func:`message_belief`; None without
+    # the block)
     message_belief: ca.Function | None = None
-    message_args: ca.Function | None = None
+    message_jacobian: ca.Function | None = None
     message_steps: np.ndarray | None = None
     # (inputs, p of those inputs without comm): pack_params' cache of its last inputs
     _inputs_packed: tuple | None = field(default=None, repr=False, compare=False)
@@ -1051,7 +1052,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     lifted_value = ca.Function("nbo_lifted_value", [x, p], [z_value], ["x", "p"], ["z"])
     beliefs = {}
     if targets:  # the comm search's scoring of messages on a fixed trajectory
-        beliefs["message_belief"], beliefs["message_args"] = message_belief(x, p, targets[0])
+        beliefs["message_belief"], beliefs["message_jacobian"] = message_belief(
+            x, p, P["comm_w"], targets[0]
+        )
         n_sel_steps = targets[0].args[targets[0].messages[0]].shape[1]
         beliefs["message_steps"] = np.concatenate(
             [np.repeat(np.arange(n_sel_steps), 2), np.repeat(np.arange(H), L + 1)]
@@ -1110,12 +1113,16 @@ class TargetBlock:
     messages: tuple[int, int]  # where the booked messages' sender positions and lag weights are
 
 
-def message_belief(x: ca.SX, p: ca.SX, block: TargetBlock) -> tuple[ca.Function, ca.Function]:
+def message_belief(
+    x: ca.SX, p: ca.SX, comm_w: ca.SX, block: TargetBlock
+) -> tuple[ca.Function, ca.Function]:
     """The belief cost of the shared-plan frame as a function of the booked messages'
     arguments: (x, p, m) -> sum_k sum_m Tr P+_{m,k+1} + sum_m ECTG_m, with m = [vec(sel);
     vec(w)] (each step's sender position, each step's weight per lag) in place of the
-    values the comm parameters give them; and (x, p) -> m, those values. J's belief at
-    (x, p) is the first at (x, p, m(x, p)), term by term in J's order."""
+    values the comm parameters give them; and (x, p) -> dm / d comm_w, through which those
+    values are m = (dm / d comm_w) comm_w (m is linear in the comm weights: sel_k =
+    sum_{g, lag} w_k[g, lag] pos(g, k - lag)). J's belief at (x, p) is the first at
+    (x, p, m(x, p)), term by term in J's order."""
     sel, w = (block.args[i] for i in block.messages)
     m = ca.SX.sym("m", sel.numel() + w.numel())
     args = list(block.args)
@@ -1125,7 +1132,11 @@ def message_belief(x: ca.SX, p: ca.SX, block: TargetBlock) -> tuple[ca.Function,
     belief = ca.sum2(ca.sum1(trace.T)) + ca.sum1(ectg.T)
     return (
         ca.Function("nbo_message_belief", [x, p, m], [belief], ["x", "p", "m"], ["belief"]),
-        ca.Function("nbo_message_args", [x, p], [ca.vertcat(ca.vec(sel), ca.vec(w))]),
+        ca.Function(
+            "nbo_message_jacobian",
+            [x, p],
+            [ca.densify(ca.jacobian(ca.vertcat(ca.vec(sel), ca.vec(w)), ca.vec(comm_w)))],
+        ),
     )
 
 

@@ -489,6 +489,7 @@ class SequenceScorer:
         #: comm costs apart
         self.split = problem.message_belief is not None
         if self.split:
+            self.message_jacobian = np.asarray(problem.message_jacobian(self.x, self.base))
             self.base_messages = self._messages(self.base)
             step_of_message = problem.message_steps
         self.delta = np.zeros((len(self.base_messages if self.split else self.base), n_options))
@@ -518,8 +519,9 @@ class SequenceScorer:
         self.seen: dict[tuple[int, ...], float] = {}
 
     def _messages(self, p: np.ndarray) -> np.ndarray:
-        """The message arguments m of parameters p at the fixed trajectory."""
-        return np.asarray(self.problem.message_args(self.x, p), float).ravel()
+        """The message arguments m of parameters p at the fixed trajectory (linear in
+        p's comm weights)."""
+        return self.message_jacobian @ p[slice(*self.problem.p_groups["comm_w"])]
 
     def params(self, batch: Sequence[Sequence[int]]) -> np.ndarray:
         """Parameter columns (n_p, len(batch)) of a batch of sequences."""
