@@ -325,14 +325,16 @@ def _valid(library: Path, meta: Path, key: str) -> bool:
         return False
 
 
-def _generate(function: ca.Function, name: str, folder: str) -> list[str]:
-    """Write C for ``function`` (an nlpsol: the functions it calls) into ``folder``; returns
-    the source files' names. An nlpsol with derivative functions given as options gets two
-    files, the NLP's own functions and the given ones, compiled side by side."""
+def _generate(function: ca.Function | tuple, name: str, folder: str) -> list[str]:
+    """Write C for ``function`` (an nlpsol: the functions it calls; a tuple: each of them,
+    in one file) into ``folder``; returns the source files' names. An nlpsol with derivative
+    functions given as options gets two files, the NLP's own functions and the given ones,
+    compiled side by side."""
     cwd = os.getcwd()
     os.chdir(folder)  # the code generators write into the working directory
     try:
-        if function.is_a("Nlpsol", True) and _given_derivatives(function):
+        several = isinstance(function, tuple)
+        if not several and function.is_a("Nlpsol", True) and _given_derivatives(function):
             # generate_dependencies writes the functions CasADi derives, not those given
             # as options (grad_f, hess_lag): the oracle and every function, by name; each
             # file's helpers carry its own prefix (its name), so the two link together
@@ -348,7 +350,12 @@ def _generate(function: ca.Function, name: str, folder: str) -> list[str]:
                 code.generate()
             return list(parts)
         source = f"{name}.c"
-        if function.is_a("Nlpsol", True):
+        if several:
+            code = ca.CodeGenerator(source)
+            for fn in function:
+                code.add(fn)
+            code.generate()
+        elif function.is_a("Nlpsol", True):
             function.generate_dependencies(source)
         else:
             function.generate(source)
@@ -589,30 +596,49 @@ def compiled_function(
     search scores candidates with) as compiled C, cached like the solvers; the function
     itself when there is no compiler or the build fails, or (``background``) while it is
     compiled in the background (``CompileInfo.pending``: see :func:`poll_background`)."""
+    (compiled,), info = compiled_functions((function,), directory, flags, background)
+    return compiled, info
+
+
+def load_functions(functions: tuple[ca.Function, ...], library: Path) -> tuple:
+    """Each of ``functions`` by its name from the compiled ``library``."""
+    return tuple(ca.external(fn.name(), str(library)) for fn in functions)
+
+
+def compiled_functions(
+    functions: tuple[ca.Function, ...],
+    directory: Path | None = None,
+    flags: tuple[str, ...] | None = None,
+    background: bool = False,
+) -> tuple[tuple[ca.Function, ...], CompileInfo]:
+    """:func:`compiled_function` for several functions at once, in one library (named after
+    the first): the compiled functions, or the functions themselves as there."""
     start = time.perf_counter()
     flags = DEFAULT_FLAGS if flags is None else tuple(flags)
     h = hashlib.sha256()
     h.update(f"nbo_casadi-function-{FORMAT}|casadi-{ca.__version__}|".encode())
-    h.update(function.serialize().encode())
+    for function in functions:
+        h.update(function.serialize().encode())
     h.update(" ".join(flags).encode())
-    key, name = h.hexdigest(), function.name()
+    key, name = h.hexdigest(), functions[0].name()
     cc = find_compiler()
+    source = functions[0] if len(functions) == 1 else tuple(functions)
 
     def build(library: Path, meta: Path, lock: _Lock | None) -> str:
         if cc is None:
             return "no C compiler found (set CC or install gcc)"
-        _compile(function, name, library, meta, key, cc, flags, lock)
+        _compile(source, name, library, meta, key, cc, flags, lock)
         return BUILDING if lock is not None else ""
 
     directory = Path(directory) if directory is not None else cache_dir()
     compiled, hit, rebuilt, library, reason = _through_cache(
-        directory, name, key, lambda path: ca.external(name, str(path)), build, background
+        directory, name, key, lambda path: load_functions(functions, path), build, background
     )
     seconds = time.perf_counter() - start
     if compiled is None:
         pending = reason in (BUILDING, BUILDING_ELSEWHERE)
         info = CompileInfo(False, False, rebuilt, key, library, seconds, reason, pending)
-        return function, info
+        return tuple(functions), info
     return compiled, CompileInfo(True, hit, rebuilt, key, library, seconds)
 
 

@@ -323,12 +323,9 @@ class NBOProblem:
     separation_fn: ca.Function | None = None
     # the same NLP under WARM_START_OPTIONS (None with solver.warm_start false)
     warm_solver: ca.Function | None = None
-    # the shared-plan frame's belief cost of the booked messages' arguments m, dm / d comm_w
-    # at (x, p), and the plan step of each entry of m (:func:`message_belief`; None without
-    # the block)
-    message_belief: ca.Function | None = None
-    message_jacobian: ca.Function | None = None
-    message_steps: np.ndarray | None = None
+    # the shared-plan frame's belief cost of the booked messages' arguments (None without
+    # the mapped target block)
+    message_scoring: MessageScoring | None = None
     # (inputs, p of those inputs without comm): pack_params' cache of its last inputs
     _inputs_packed: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -780,13 +777,16 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     def target_terms(
         xi0, P0, hist_xy, sensor_xy, sense, sel_pos, weights, keep, ends, counted, lift, m,
-        fixed_inverse=0,
+        fixed_inverse=0, first=0, P_first=None, states=None,
     ):  # fmt: skip
-        """One target's stage traces Tr P+_{m,k+1} (k = 0..H-1) and cost-to-go: ``hist_xy(n)``
-        its filtered position at history step n < 0, ``sensor_xy(j, n)`` booked sensor j's
-        position at node n, ``sel_pos`` each step's message-sender position, ``ends`` the
-        UAVs counted by the cost-to-go at node H (and ``fixed_inverse`` the soft minimum's
-        inner sum of those counted as parameters, :func:`travel_steps`)."""
+        """One target's stage traces Tr P+_{m,k+1} (k = first..H-1) and cost-to-go:
+        ``hist_xy(n)`` its filtered position at history step n < 0, ``sensor_xy(j, n)``
+        booked sensor j's position at node n, ``sel_pos`` each step's message-sender
+        position, ``ends`` the UAVs counted by the cost-to-go at node H (and
+        ``fixed_inverse`` the soft minimum's inner sum of those counted as parameters,
+        :func:`travel_steps`). From stage ``first`` > 0 the recursion starts at
+        ``P_first``, the covariance after stage first - 1; ``states``, when given, receives
+        the covariance after each stage."""
         xi = [xi0]
         for _ in range(H):
             xi.append(ca.mtimes(F, xi[-1]))
@@ -807,9 +807,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
         # every covariance is rebuilt from its upper triangle: the lower entries would
         # repeat the upper ones' arithmetic in the graph and in its derivatives
-        Pm = _symmetric(ca.reshape(P0, 4, 4))
+        Pm = _symmetric(ca.reshape(P0, 4, 4)) if P_first is None else P_first
         traces = []
-        for k in range(H):
+        for k in range(first, H):
             Pm = _symmetric(ca.mtimes([F, Pm, F.T]) + Q)
             for j in sensors:
                 at = (target_xy(k + 1), sensor_xy(j, k + 1))
@@ -820,6 +820,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             if sent >= 0:
                 Pm = message(Pm, sent, f"P[{m}].message[{sent}]")
             traces.append(ca.trace(Pm))
+            if states is not None:
+                states.append(Pm)
         ectg = 0
         if sc.ectg != "none":  # what the end of the horizon leaves behind
             for sent in range(booked_in_stages, H):  # arriving after the horizon
@@ -889,14 +891,42 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             "ends": ca.SX.sym("ends", 2, len(others)),  # the other UAVs' at node H
             "fixed": ca.SX.sym("fixed", 1 if fixed_inverse else 0),
         }
-        t, e = target_terms(
-            b["xi0"], b["P0"], lambda n: b["hist"][:, L + n], lambda j, n: b["own"][:, n - 1],
-            b["sense"], [b["sel"][:, k] for k in range(n_sel)],
-            [ca.reshape(b["w"][:, k], 1, L + 1) for k in range(H)],
-            b["keep"] if keep is not None else None,
-            [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(others))], None,
-            symmetric, 0, b["fixed"] if fixed_inverse else 0,
-        )  # fmt: skip
+
+        def terms(**start):
+            return target_terms(
+                b["xi0"], b["P0"], lambda n: b["hist"][:, L + n],
+                lambda j, n: b["own"][:, n - 1], b["sense"], [b["sel"][:, k] for k in range(n_sel)],
+                [ca.reshape(b["w"][:, k], 1, L + 1) for k in range(H)],
+                b["keep"] if keep is not None else None,
+                [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(others))], None,
+                symmetric, 0, b["fixed"] if fixed_inverse else 0, **start,
+            )  # fmt: skip
+
+        def with_ectg(traces, e):
+            return ca.sum1(ca.vertcat(*traces)) + (e if sc.ectg != "none" else 0)
+
+        states: list[ca.SX] = []
+        t, e = terms(states=states)
+        # the comm search's suffixes (message_belief): the covariance after each stage but
+        # the last, and for k = 1..H-1 the cost from stage k on, from the one after k - 1
+        start = ca.SX.sym("P_start", 10)
+        # (kept as calls like the block: a loop over one target's code runs faster than
+        # M inlined copies of it)
+        prefix = ca.Function(
+            "nbo_target_prefix",
+            list(b.values()),
+            [ca.horzcat(*map(_vech, states[:-1]))],
+            {"never_inline": True},
+        )
+        suffixes = [
+            ca.Function(
+                f"nbo_target_suffix_{k}",
+                [*b.values(), start],
+                [with_ectg(*terms(first=k, P_first=_unvech(start, (4, 4))))],
+                {"never_inline": True},
+            )
+            for k in range(1, H)
+        ]
         block = ca.Function(
             "nbo_target", list(b.values()), [ca.vertcat(*t), e], list(b), ["trace", "ectg"],
             {"never_inline": True},
@@ -916,9 +946,13 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
             ca.horzcat(*others) if others else ca.SX(2, 0),
             P["fixed_ectg"].T if fixed_inverse else ca.SX(0, 1),
         ]  # fmt: skip
-        cost = ca.sum1(ca.vertcat(*t)) + (e if sc.ectg != "none" else 0)
         messages = (list(b).index("sel"), list(b).index("w"))
-        targets.append(TargetBlock(list(b.values()), b["own"], cost, args, M, mapped, messages))
+        targets.append(
+            TargetBlock(
+                list(b.values()), b["own"], with_ectg(t, e), args, M, mapped, messages, prefix,
+                tuple(suffixes),
+            )
+        )  # fmt: skip
         trace, ectg = mapped(*args)
         return trace.T, ectg.T
 
@@ -1050,15 +1084,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     )
     objective = ca.Function("nbo_J", [x, p], [f], ["x", "p"], ["J"])
     lifted_value = ca.Function("nbo_lifted_value", [x, p], [z_value], ["x", "p"], ["z"])
-    beliefs = {}
-    if targets:  # the comm search's scoring of messages on a fixed trajectory
-        beliefs["message_belief"], beliefs["message_jacobian"] = message_belief(
-            x, p, P["comm_w"], targets[0]
-        )
-        n_sel_steps = targets[0].args[targets[0].messages[0]].shape[1]
-        beliefs["message_steps"] = np.concatenate(
-            [np.repeat(np.arange(n_sel_steps), 2), np.repeat(np.arange(H), L + 1)]
-        )
+    # the comm search's scoring of messages on a fixed trajectory
+    scoring = message_scoring(x, p, P["comm_w"], targets[0]) if targets else None
     node_pos = ca.Function(
         "nbo_node_positions",
         [x, p],
@@ -1093,7 +1120,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
         if sep.rows.numel()
         else None,
         warm_solver,
-        **beliefs,
+        scoring,
     )
 
 
@@ -1111,31 +1138,76 @@ class TargetBlock:
     n_targets: int
     mapped: ca.Function  # the block mapped over the targets, as the NLP calls it
     messages: tuple[int, int]  # where the booked messages' sender positions and lag weights are
+    # (inputs) -> the covariance after stages 0..H-2 (10 x (H - 1), upper triangles); and
+    # for k = 1..H-1, (inputs, P_start (10)) -> the cost from stage k on, from P_start
+    prefix: ca.Function
+    suffixes: tuple[ca.Function, ...]
 
 
-def message_belief(
-    x: ca.SX, p: ca.SX, comm_w: ca.SX, block: TargetBlock
-) -> tuple[ca.Function, ca.Function]:
-    """The belief cost of the shared-plan frame as a function of the booked messages'
-    arguments: (x, p, m) -> sum_k sum_m Tr P+_{m,k+1} + sum_m ECTG_m, with m = [vec(sel);
-    vec(w)] (each step's sender position, each step's weight per lag) in place of the
-    values the comm parameters give them; and (x, p) -> dm / d comm_w, through which those
-    values are m = (dm / d comm_w) comm_w (m is linear in the comm weights: sel_k =
-    sum_{g, lag} w_k[g, lag] pos(g, k - lag)). J's belief at (x, p) is the first at
-    (x, p, m(x, p)), term by term in J's order."""
+@dataclass(frozen=True)
+class MessageScoring:
+    """The shared-plan frame's belief cost as a function of the booked messages' arguments
+    m = [vec(sel); vec(w)] (each step's sender position, each step's weight per lag) in
+    place of the values the comm parameters give them (:func:`message_scoring`): what the
+    comm search scores candidate sequences with on a fixed trajectory."""
+
+    # (x, p, m) -> B = sum_k sum_m Tr P+_{m,k+1} + sum_m ECTG_m (J's belief, in J's order)
+    belief: ca.Function
+    # (x, p) -> dm / d comm_w: m is linear in the comm weights (sel_k = sum_{g, lag}
+    # w_k[g, lag] pos(g, k - lag)), so m(x, p) = (dm / d comm_w) comm_w
+    jacobian: ca.Function
+    # (x, p, m) -> every target's covariance after stages 0..H-2 (10 x (H - 1) M, upper
+    # triangles, target-major)
+    prefix: ca.Function
+    # for k = 1..H-1: (x, p, P_k (10 x M), m) -> S_k = sum_m (cost of target m from stage k
+    # on, from P_k), so that B(m) = B(a) - S_k(a) + S_k(m) when m and a differ from step k
+    suffixes: tuple[ca.Function, ...]
+    steps: np.ndarray  # the plan step of each entry of m
+
+    @property
+    def functions(self) -> tuple[ca.Function, ...]:
+        """The functions the search evaluates (compiled together)."""
+        return (self.belief, self.prefix, *self.suffixes)
+
+
+def message_scoring(x: ca.SX, p: ca.SX, comm_w: ca.SX, block: TargetBlock) -> MessageScoring:
+    """:class:`MessageScoring` of a shared-plan NLP's mapped target ``block``."""
     sel, w = (block.args[i] for i in block.messages)
     m = ca.SX.sym("m", sel.numel() + w.numel())
     args = list(block.args)
     args[block.messages[0]] = ca.reshape(m[: sel.numel()], sel.shape)
     args[block.messages[1]] = ca.reshape(m[sel.numel() :], w.shape)
     trace, ectg = block.mapped(*args)
-    belief = ca.sum2(ca.sum1(trace.T)) + ca.sum1(ectg.T)
-    return (
-        ca.Function("nbo_message_belief", [x, p, m], [belief], ["x", "p", "m"], ["belief"]),
+    M = block.n_targets
+    calls = {"never_inline": True}
+    prefix = block.prefix.map("nbo_target_prefix_map", "serial", M, [], [], calls)
+    suffixes = []
+    for k, fn in enumerate(block.suffixes, start=1):
+        start = ca.SX.sym("P_start", 10, M)
+        mapped = fn.map(f"nbo_target_suffix_{k}_map", "serial", M, [], [], calls)
+        suffixes.append(
+            ca.Function(
+                f"nbo_message_suffix_{k}", [x, p, start, m], [ca.sum2(mapped(*args, start))]
+            )
+        )
+    n_sel = sel.shape[1]
+    return MessageScoring(
+        ca.Function(
+            "nbo_message_belief",
+            [x, p, m],
+            [ca.sum2(ca.sum1(trace.T)) + ca.sum1(ectg.T)],
+            ["x", "p", "m"],
+            ["belief"],
+        ),
         ca.Function(
             "nbo_message_jacobian",
             [x, p],
             [ca.densify(ca.jacobian(ca.vertcat(ca.vec(sel), ca.vec(w)), ca.vec(comm_w)))],
+        ),
+        ca.Function("nbo_message_prefix", [x, p, m], [prefix(*args)]),
+        tuple(suffixes),
+        np.concatenate(
+            [np.repeat(np.arange(n_sel), 2), np.repeat(np.arange(w.shape[1]), w.shape[0])]
         ),
     )
 

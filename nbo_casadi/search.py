@@ -37,6 +37,8 @@ from .compile import (
     LazySolver,
     background_allowed,
     compiled_function,
+    compiled_functions,
+    load_functions,
     poll_background,
 )
 from .nbo import (
@@ -364,14 +366,17 @@ def _objective(problem: NBOProblem) -> _Objective:
     return _Objective(problem, compiled, pending=info if info.pending else None)
 
 
-def _message_belief(problem: NBOProblem) -> _Objective:
-    """The shared-plan frame's belief cost of message arguments (:attr:`NBOProblem.
-    message_belief`), compiled alone like a separated NLP's J."""
-    compiled, info = compiled_function(problem.message_belief, background=background_allowed())
+def _message_scoring(problem: NBOProblem) -> _Objective:
+    """The shared-plan frame's message scoring functions (:class:`~nbo_casadi.nbo.
+    MessageScoring`: belief, prefix, suffixes), compiled together in one library."""
+    functions = problem.message_scoring.functions
+    if not (isinstance(problem.solver, LazySolver) and problem.solver.compiled):
+        return _Objective(problem, functions)  # compiling off
+    compiled, info = compiled_functions(functions, background=background_allowed())
     return _Objective(problem, compiled, pending=info if info.pending else None)
 
 
-_MESSAGE_BELIEFS: dict[int, _Objective] = {}
+_MESSAGE_SCORING: dict[int, _Objective] = {}
 
 
 def _polled(table: dict[int, _Objective], problem: NBOProblem, make) -> _Objective:
@@ -389,12 +394,13 @@ def _polled(table: dict[int, _Objective], problem: NBOProblem, make) -> _Objecti
                 entry.fn, entry.maps = ca.external("nlp_f", str(info.library)), {}
             entry.waits_for_solver = info.pending
         else:
-            name = entry.fn.name()
+            several = isinstance(entry.fn, tuple)
+            functions = entry.fn if several else (entry.fn,)
             loaded, entry.pending = poll_background(
-                entry.pending, lambda path: ca.external(name, str(path))
+                entry.pending, lambda path: load_functions(functions, path)
             )
             if loaded is not None:
-                entry.fn, entry.maps = loaded, {}
+                entry.fn, entry.maps = (loaded if several else loaded[0]), {}
             if not entry.pending.pending:
                 entry.pending = None
     return entry
@@ -409,14 +415,22 @@ def _objective_map(problem: NBOProblem, n: int) -> ca.Function:
     return entry.maps[n]
 
 
-def _message_belief_map(problem: NBOProblem, n: int) -> ca.Function:
-    """(x, p, message columns (n_msg, n)) -> the belief cost of each column's messages
-    (:attr:`NBOProblem.message_belief`), n at once with x and p passed once (the
-    shared-plan scorer: :class:`SequenceScorer`)."""
-    entry = _polled(_MESSAGE_BELIEFS, problem, _message_belief)
-    if n not in entry.maps:
-        entry.maps[n] = entry.fn.map("nbo_message_belief_map", "serial", n, [0, 1], [])
-    return entry.maps[n]
+def _message_functions(problem: NBOProblem) -> tuple[ca.Function, ...]:
+    """(belief, prefix, suffix_1, ..., suffix_{H-1}) of the message scoring, compiled once
+    they are there."""
+    return _polled(_MESSAGE_SCORING, problem, _message_scoring).fn
+
+
+def _message_map(problem: NBOProblem, k: int, n: int) -> ca.Function:
+    """The message scoring for n message columns at once, everything else passed once:
+    k = 0, (x, p, m (n_m, n)) -> each column's belief B; k >= 1, (x, p, P_k, m) -> each
+    column's S_k (:class:`~nbo_casadi.nbo.MessageScoring`; the shared-plan scorer)."""
+    entry = _polled(_MESSAGE_SCORING, problem, _message_scoring)
+    if (k, n) not in entry.maps:
+        fn = entry.fn[0] if k == 0 else entry.fn[1 + k]
+        shared = [0, 1] if k == 0 else [0, 1, 2]
+        entry.maps[k, n] = fn.map(f"{fn.name()}_map", "serial", n, shared, [])
+    return entry.maps[k, n]
 
 
 # candidates evaluated per call of J's map: batches are cut into chunks of at most this many
@@ -454,11 +468,15 @@ class SequenceScorer:
     relay links ``link_use`` grow large) a sequence's J is split as J = B(x, p, m) + sum_k
     c_k(option_k): B the belief cost of the targets' mapped block given the booked
     messages' arguments m (each step's sender position and lag weights,
-    :attr:`NBOProblem.message_belief`: J's traces and cost-to-go exactly), and c_k the comm
+    :class:`~nbo_casadi.nbo.MessageScoring`: J's traces and cost-to-go), and c_k the comm
     cost of each single decision at the fixed trajectory (J's comm term is a sum over steps,
     each set by that step's decision alone), evaluated once per option. Option o of step k
     sets only step k's entries of m, so m(sequence) = m0 + sum_k delta_k[option_k] too; a
-    batch varies only m, x and p passed once."""
+    batch varies only m, x and p passed once. A sequence that first differs from the
+    anchor (:meth:`set_anchor`: the local search's incumbent) at plan step k >= 1 shares
+    every target's recursion before stage k with it: its belief is B(anchor) - S_k(anchor)
+    + S_k(sequence), S_k the cost from stage k on, from the anchor's covariances after stage
+    k - 1 (the same as B to rounding, with the stages before k not run again)."""
 
     def __init__(
         self,
@@ -487,11 +505,15 @@ class SequenceScorer:
         n_options = sum(len(opts) for opts in self.options)
         #: the shared-plan split (class docstring): delta over the message arguments m,
         #: comm costs apart
-        self.split = problem.message_belief is not None
+        scoring = problem.message_scoring
+        self.split = scoring is not None
         if self.split:
-            self.message_jacobian = np.asarray(problem.message_jacobian(self.x, self.base))
+            self.message_jacobian = np.asarray(scoring.jacobian(self.x, self.base))
+            # x and p as CasADi matrices once: converting p (16 k numbers at 64 x 64) takes
+            # longer than scoring a chunk of candidates with it
+            self.fixed = (ca.DM(self.x), ca.DM(self.base))
             self.base_messages = self._messages(self.base)
-            step_of_message = problem.message_steps
+            step_of_message = scoring.steps
         self.delta = np.zeros((len(self.base_messages if self.split else self.base), n_options))
         self.comm_cost = np.zeros(n_options)
         steps = np.arange(1.0, H + 1.0)
@@ -517,6 +539,9 @@ class SequenceScorer:
                         self.comm_cost[self.offset[k] + o] = step_comm[k]
         self.n_evaluated = 0
         self.seen: dict[tuple[int, ...], float] = {}
+        #: the shared-plan frame's anchor (class docstring): its indices, its belief, its
+        #: covariances (10 x M) after stages 0..H-2 and its S_k for k = 1..H-1
+        self.anchor: tuple | None = None
 
     def _messages(self, p: np.ndarray) -> np.ndarray:
         """The message arguments m of parameters p at the fixed trajectory (linear in
@@ -535,15 +560,16 @@ class SequenceScorer:
         """Costs of a batch of sequences (index tuples); every result is remembered."""
         todo = [i for i in dict.fromkeys(batch) if i not in self.seen]
         if todo and self.split:
-            columns = np.asarray(todo, int).T + self.offset[:, None]  # (H, n)
-            messages = self.base_messages[:, None] + self.delta[:, columns].sum(axis=1)
             self.n_evaluated += len(todo)
-            belief = _in_chunks(
-                lambda n: _message_belief_map(self.problem, n), (self.x, self.base), messages
-            )
-            costs = belief + self.comm_cost[columns].sum(axis=0)
-            costs += self.penalty
-            self.seen.update(zip(todo, costs.tolist(), strict=True))
+            by_step: dict[int, list] = {}  # by the first plan step where each leaves the anchor
+            for i in todo:
+                by_step.setdefault(self._first_change(i), []).append(i)
+            for k, group in by_step.items():
+                columns = np.asarray(group, int).T + self.offset[:, None]  # (H, n)
+                belief = self._beliefs(k, self._message_columns(columns))
+                costs = belief + self.comm_cost[columns].sum(axis=0)
+                costs += self.penalty
+                self.seen.update(zip(group, costs.tolist(), strict=True))
         elif todo:
             params = self.params(todo)
             self.n_evaluated += len(todo)
@@ -551,6 +577,45 @@ class SequenceScorer:
             costs += self.penalty
             self.seen.update(zip(todo, costs.tolist(), strict=True))
         return np.array([self.seen[i] for i in batch])
+
+    def _message_columns(self, columns: np.ndarray) -> np.ndarray:
+        """The message arguments (n_m, n) of sequences given as option columns (H, n)."""
+        return self.base_messages[:, None] + self.delta[:, columns].sum(axis=1)
+
+    def _beliefs(self, k: int, messages: np.ndarray) -> np.ndarray:
+        """B of message columns that share the anchor's messages before plan step k (all of
+        them from stage 0 when k is 0)."""
+        if k == 0:
+            return _in_chunks(lambda n: _message_map(self.problem, 0, n), self.fixed, messages)
+        _, belief, starts, suffix = self.anchor
+        tail = _in_chunks(
+            lambda n: _message_map(self.problem, k, n), (*self.fixed, starts[k - 1]), messages
+        )
+        return belief - suffix[k - 1] + tail
+
+    def _first_change(self, indices: tuple[int, ...]) -> int:
+        """The first plan step where ``indices`` differs from the anchor (0 without one)."""
+        if self.anchor is None:
+            return 0
+        pairs = enumerate(zip(indices, self.anchor[0], strict=True))
+        return next((k for k, (a, b) in pairs if a != b), 0)
+
+    def set_anchor(self, indices: Sequence[int]) -> None:
+        """Score the sequences that follow from ``indices``' recursion where they share it
+        (class docstring): its belief by the whole recursion, its covariances after each
+        stage and its costs from each stage on, once."""
+        H = len(indices)
+        if not self.split or H < 2:
+            return
+        functions = _message_functions(self.problem)
+        m = self._message_columns(np.asarray([indices], int).T + self.offset[:, None])
+        belief = float(functions[0](*self.fixed, m))
+        M = self.problem.structure.n_targets
+        # target-major columns: target m's covariance after stage s is column m (H - 1) + s
+        states = np.asarray(functions[1](*self.fixed, m)).reshape(10, H - 1, M, order="F")
+        starts = [ca.DM(np.ascontiguousarray(states[:, k, :])) for k in range(H - 1)]
+        suffix = [float(fn(*self.fixed, starts[k], m)) for k, fn in enumerate(functions[2:])]
+        self.anchor = (tuple(indices), belief, starts, suffix)
 
     def cost(self, indices: Sequence[int]) -> float:
         return float(self.evaluate([tuple(indices)])[0])
@@ -592,6 +657,7 @@ class SequenceScorer:
             batch = self.neighbours(indices)
             if not batch:
                 break
+            self.set_anchor(indices)
             costs = self.evaluate(batch)
             n = int(np.argmin(costs))
             if not costs[n] < best - 1e-12 * abs(best):

@@ -392,6 +392,31 @@ def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.parametrize("delay", [0, 1])
+def test_the_shared_scorer_from_an_anchor_is_the_whole_recursion(three_uav, delay):
+    """Sequences that leave the anchor at plan step k >= 1, scored from the anchor's
+    covariances after stage k - 1, cost what the whole recursion and true_cost say."""
+    from nbo_casadi.search import SequenceScorer, true_cost
+
+    keys = {"planner.beta": 30.0, "network.delay_steps": delay}
+    sc = _shared(replace(three_uav, **keys))
+    problem, view, inputs = _agent0_at_step1(sc, shared=True)
+    rng = np.random.default_rng(8)
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (1, sc.horizon, 2)))
+    anchor = tuple(int(rng.integers(len(o))) for o in SequenceScorer(
+        problem, inputs, 0, view.step, x).options)  # fmt: skip
+    whole, scored = (SequenceScorer(problem, inputs, 0, view.step, x) for _ in range(2))
+    scored.set_anchor(anchor)
+    batch = scored.neighbours(anchor)
+    steps = {scored._first_change(b) for b in batch}
+    assert steps == set(range(sc.horizon))  # every step's suffix is exercised
+    got, want = scored.evaluate(batch), whole.evaluate(batch)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    picks = rng.choice(len(batch), 8, replace=False)
+    true = [true_cost(problem, x, inputs, 0, scored.sequence(batch[n]))[0] for n in picks]
+    np.testing.assert_allclose(got[picks], true, rtol=1e-12, atol=1e-9)
+
+
 @pytest.mark.parametrize("shared", [False, True])
 def test_the_numpy_comm_costs_are_the_nlps_comm_term(three_uav, shared):
     """NBOProblem.comm_costs (the scorer's comm cost per decision) is cost_terms' comm
