@@ -6,7 +6,7 @@ Jacobians, the exact Hessian of the Lagrangian), written by CasADi's code genera
 (``nlpsol.generate_dependencies``) and built into a shared library with the system C
 compiler; the solver is then ``nlpsol(name, "ipopt", "<library>.so", options)``. An NLP
 whose gradient and Hessian are given as options (the shared-plan frame's split
-derivatives, :func:`nbo_casadi.nbo.split_derivatives`) is written function by function into
+derivatives, :func:`nbo_casadi.target_block.split_derivatives`) is written function by function into
 two C files, its own functions and the given ones, compiled side by side and linked.
 
 Why (measured on this 2-core machine, ``tools/bench.py``): in the NBO NLP nearly all the

@@ -283,7 +283,7 @@ def ipopt_options(problem: NBOProblem) -> dict:
     kept = library_options(problem.options)  # the given derivative functions left out
     given = [k for k in problem.options if k not in kept]
     derivatives = "derivatives from CasADi's SX expression graphs"
-    if given:  # the shared-plan frame's split derivatives (nbo.split_derivatives)
+    if given:  # the shared-plan frame's split derivatives (target_block.split_derivatives)
         derivatives += ", the " + " and ".join(given) + " split at the mapped target block"
     return {
         "set": {k: (str(v) if k in given else v) for k, v in problem.options.items()},

@@ -367,7 +367,7 @@ def _objective(problem: NBOProblem) -> _Objective:
 
 
 def _message_scoring(problem: NBOProblem) -> _Objective:
-    """The shared-plan frame's message scoring functions (:class:`~nbo_casadi.nbo.
+    """The shared-plan frame's message scoring functions (:class:`~nbo_casadi.target_block.
     MessageScoring`: belief, prefix, suffixes), compiled together in one library."""
     functions = problem.message_scoring.functions
     if not (isinstance(problem.solver, LazySolver) and problem.solver.compiled):
@@ -424,7 +424,7 @@ def _message_functions(problem: NBOProblem) -> tuple[ca.Function, ...]:
 def _message_map(problem: NBOProblem, k: int, n: int) -> ca.Function:
     """The message scoring for n message columns at once, everything else passed once:
     k = 0, (x, p, m (n_m, n)) -> each column's belief B; k >= 1, (x, p, P_k, m) -> each
-    column's S_k (:class:`~nbo_casadi.nbo.MessageScoring`; the shared-plan scorer)."""
+    column's S_k (:class:`~nbo_casadi.target_block.MessageScoring`; the shared-plan scorer)."""
     entry = _polled(_MESSAGE_SCORING, problem, _message_scoring)
     if (k, n) not in entry.maps:
         fn = entry.fn[0] if k == 0 else entry.fn[1 + k]
@@ -468,15 +468,16 @@ class SequenceScorer:
     relay links ``link_use`` grow large) a sequence's J is split as J = B(x, p, m) + sum_k
     c_k(option_k): B the belief cost of the targets' mapped block given the booked
     messages' arguments m (each step's sender position and lag weights,
-    :class:`~nbo_casadi.nbo.MessageScoring`: J's traces and cost-to-go), and c_k the comm
+    :class:`~nbo_casadi.target_block.MessageScoring`: J's traces and cost-to-go), and c_k the comm
     cost of each single decision at the fixed trajectory (J's comm term is a sum over steps,
     each set by that step's decision alone), evaluated once per option. Option o of step k
     sets only step k's entries of m, so m(sequence) = m0 + sum_k delta_k[option_k] too; a
     batch varies only m, x and p passed once. A sequence that first differs from the
-    anchor (:meth:`set_anchor`: the local search's incumbent) at plan step k >= 1 shares
-    every target's recursion before stage k with it: its belief is B(anchor) - S_k(anchor)
-    + S_k(sequence), S_k the cost from stage k on, from the anchor's covariances after stage
-    k - 1 (the same as B to rounding, with the stages before k not run again)."""
+    anchor (:meth:`~nbo_casadi.search.SequenceScorer.set_anchor`: the local search's
+    incumbent) at plan step k >= 1 shares every target's recursion before stage k with it:
+    its belief is B(anchor) - S_k(anchor) + S_k(sequence), S_k the cost from stage k on,
+    from the anchor's covariances after stage k - 1 (the same as B to rounding, with the
+    stages before k not run again)."""
 
     def __init__(
         self,

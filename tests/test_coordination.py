@@ -100,7 +100,7 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
 )
 def test_the_split_derivatives_are_casadis_own(three_uav, keys):
     """The shared-plan NLP's gradient and Lagrangian Hessian, split at the mapped target
-    block (nbo.split_derivatives), equal those CasADi derives from the whole SX graph, with
+    block (target_block.split_derivatives), equal those CasADi derives from the whole SX graph, with
     the same sparsity, at a planned state with messages booked and the separation rows on
     (with the cost-to-go or without it and without history; with a delay-aware belief); a
     joint NLP keeps CasADi's own, and IPOPT's L-BFGS gets no Hessian."""
