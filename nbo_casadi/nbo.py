@@ -899,7 +899,8 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
                 lambda j, n: b["own"][:, n - 1], b["sense"], [b["sel"][:, k] for k in range(n_sel)],
                 [ca.reshape(b["w"][:, k], 1, L + 1) for k in range(H)],
                 b["keep"] if keep is not None else None,
-                [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(others))], None,
+                [b["own"][:, H - 1]] + [b["ends"][:, j] for j in range(len(others))],
+                None if counted is None else [b["sense"]],
                 symmetric, 0, b["fixed"] if fixed_inverse else 0, **start,
             )  # fmt: skip
 
@@ -1130,21 +1131,31 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     """Whether the NLP uses the lifted formulation (``solver.formulation``; ``auto``: lifted
     from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
-    and solve faster nested). The shared-plan frame is nested under ``auto``: its targets'
-    recursions are one mapped block (:func:`_mapped`), each dense in the one planned UAV."""
+    and solve faster nested). A plan of one UAV (the shared-plan frame, and a greedy plan of
+    as many targets as would be lifted) is nested under ``auto``: its targets' recursions are
+    one mapped block (:func:`_mapped`), each dense in the one planned UAV."""
     choice = scenario.solver_formulation
     if choice == "auto":
-        if structure.shared_plans:
+        if structure.shared_plans or _one_uav_mapped(structure):
             return False
         return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"
 
 
+def _one_uav_mapped(structure: ProblemStructure) -> bool:
+    """A plan of one UAV alone (greedy) with LIFTED_FROM_SENSOR_PAIRS targets or more, which
+    ``auto`` would otherwise lift: above about 30 targets the lifted Hessian is past what we
+    compile, where the mapped block's stays one target's size."""
+    return structure.n_uavs == 1 and structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
+
+
 def _mapped(scenario: Scenario, structure: ProblemStructure) -> bool:
     """Whether one target's belief recursion is a CasADi function mapped over the targets
-    (the nested shared-plan frame): the generated code then holds one block and its
-    derivatives once, whatever M is, instead of M unrolled copies."""
-    return structure.shared_plans and not _lifted(scenario, structure)
+    (the nested shared-plan frame, and a nested one-UAV plan of many targets): the generated
+    code then holds one block and its derivatives once, whatever M is, instead of M
+    unrolled copies."""
+    one_uav = structure.shared_plans or _one_uav_mapped(structure)
+    return one_uav and not _lifted(scenario, structure)
 
 
 _VECH = [(i, j) for j in range(4) for i in range(j + 1)]  # upper triangle, column-major

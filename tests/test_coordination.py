@@ -90,6 +90,42 @@ def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
     np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, pu)), rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("ectg", ["team", "own"])
+def test_a_greedy_plan_of_many_targets_maps_the_unrolled_recursion(monkeypatch, ectg):
+    """A one-UAV (greedy) NLP of 12 targets or more maps one target's recursion under
+    ``auto``: the cost terms and the gradient of the unrolled NLP, obstacles in its rows."""
+    from nbo_casadi.teams import team_scenario
+
+    sc = team_scenario(3, 12, {"planner.ectg": ectg})
+    st = ProblemStructure(1, 12, sc.horizon, sc.history, n_obstacles=2)
+    mapped = nbo._build(nbo._model_only(sc), st)
+    assert nbo._mapped(sc, st) and not nbo._lifted(sc, st) and mapped.message_scoring
+    monkeypatch.setattr(nbo, "_mapped", lambda scenario, structure: False)
+    unrolled = nbo._build(nbo._model_only(sc), st)
+    monkeypatch.undo()
+    state = start(sc)
+    sense_and_track(state)
+    view = views(state)[1]
+    inputs = PlanInputs(
+        view.uav_states[[1]], view.track_means, view.track_covs, view.uav_history[:, [1]],
+        view.track_history, np.ones(1), sc.beta, view.uav_states[[0, 2]],
+        view.backup_sides[[1]], view.backup_sides[[0, 2]],
+    )  # fmt: skip
+    rng = np.random.default_rng(4)
+    x = mapped.rollout(inputs.uav_states, rng.uniform(-0.5, 0.5, (1, sc.horizon, 2)))
+    p = mapped.pack_params(inputs, CommParams.none(st))
+    assert len(p) == len(unrolled.pack_params(inputs, CommParams.none(st)))
+    a, b = mapped.terms(x, p), unrolled.terms(x, p)
+    for name in ("trace", "comm", "ectg", "separation"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-9)
+    ga, gb = (
+        ca.Function("g", [q.nlp["x"], q.nlp["p"]], [ca.gradient(q.nlp["f"], q.nlp["x"])])
+        for q in (mapped, unrolled)
+    )
+    xn = mapped.nlp_x0(x, p)
+    np.testing.assert_allclose(np.asarray(ga(xn, p)), np.asarray(gb(xn, p)), rtol=1e-9, atol=1e-9)
+
+
 @pytest.mark.parametrize(
     "keys",
     [
