@@ -417,7 +417,7 @@ class Scenario:
     solver_formulation: str = key(
         "solver.formulation", str, "auto",
         f"NLP form: nested, lifted (covariances as variables), auto (lifted from N M >= "
-        f"{LIFTED_FROM_SENSOR_PAIRS})",
+        f"{LIFTED_FROM_SENSOR_PAIRS}; a one-UAV plan's targets one mapped block instead)",
         choices=("nested", "lifted", "auto"), model=True,
     )  # fmt: skip
     solver_warm_start: bool = key(
