@@ -2,6 +2,7 @@
 
     python tools/decision_cpu.py --n 16 --coordination shared            # this checkout
     python tools/decision_cpu.py --root ../old --n 16                   # another one
+    python tools/decision_cpu.py --n 32 --policy greedy                  # the baseline
 
 Runs ``--steps`` steps of the nbo policy and reports the median and p95 CPU of every
 decision after the first step (the first may wait on a compile), one process, warm compile
@@ -27,6 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=16, help="N = M of the generated scene")
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("--coordination", default="shared", choices=["joint", "shared"])
+    ap.add_argument("--policy", default="nbo", choices=["nbo", "greedy"])
     args = ap.parse_args(argv)
     root = str(Path(args.root).resolve())
     sys.path[:0] = [root, os.path.join(root, "tools")]
@@ -38,7 +40,7 @@ def main(argv=None) -> int:
 
     extra = {"planner.coordination": args.coordination} if args.coordination != "joint" else {}
     sc = bench.generated(args.n, args.n, steps=args.steps, **extra)
-    state = sim.start(sc, planner=make_planner(sc))
+    state = sim.start(sc, planner=make_planner(sc, args.policy))
     cpu = []
     for _ in range(args.steps):
         sim.sense_and_track(state)
@@ -51,7 +53,7 @@ def main(argv=None) -> int:
         sim.act(state, decisions)
     ms = 1000.0 * np.asarray(cpu)
     print(
-        f"{root} N = M = {args.n} {args.coordination}: CPU per decision median "
+        f"{root} N = M = {args.n} {args.policy} {args.coordination}: CPU per decision median "
         f"{np.median(ms):.1f} ms, p95 {np.percentile(ms, 95):.1f} ms ({len(ms)} decisions)"
     )
     return 0
