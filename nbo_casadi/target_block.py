@@ -1,9 +1,9 @@
-"""The shared-plan frame's target block (docs/model.md, 9b and 10).
+"""The target block of one-UAV plans (docs/model.md, 9, 9b and 10).
 
-In the shared-plan NLP (``planner.coordination: shared``) one target's belief recursion,
-its stage traces and its cost-to-go, is a CasADi function of the agent's own path and the
-target's parameters, mapped over the M targets (:func:`nbo_casadi.nbo.build_problem`
-builds it). Two things are built on that block here:
+In the shared-plan NLP (``planner.coordination: shared``), and in a greedy plan of many
+targets, one target's belief recursion, its stage traces and its cost-to-go, is a CasADi
+function of the agent's own path and the target's parameters, mapped over the M targets
+(:func:`nbo_casadi.nbo.build_problem` builds it). Two things are built on that block here:
 
 - :func:`split_derivatives`: the gradient and Lagrangian Hessian IPOPT is given, split at
   the block, so that its derivatives are one function mapped over the targets;
@@ -22,7 +22,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class TargetBlock:
-    """One target's belief recursion as the shared-plan frame maps it over the targets:
+    """One target's belief recursion as a one-UAV plan maps it over the targets:
     the block's input symbols, its own path among them (2 x H, the planned UAV's positions
     at nodes 1..H), its cost (sum_k Tr P+_k + ECTG) in those symbols, and the NLP's
     arguments of the mapped call, in (x, p)."""
