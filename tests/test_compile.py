@@ -226,6 +226,26 @@ def test_compiled_function_matches_and_is_cached(problem, params, tmp_path):
     assert float(rebuilt(x0, p)) == pytest.approx(float(fn(x0, p)), rel=1e-12)
 
 
+def test_several_functions_compile_into_one_library(tmp_path):
+    """The shared-plan scorer's functions (belief, prefix, suffixes) are built together:
+    one library holds each by its name, each computes what its SX function does, and the
+    same tuple is a cache hit."""
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
+    fns = (
+        ca.Function("nbo_test_first", [x, y], [ca.sumsqr(x) * y]),
+        ca.Function("nbo_test_second", [x], [ca.sin(x) + x[0]]),
+    )
+    compiled, info = cc.compiled_functions(fns, tmp_path, FLAGS)
+    assert info.compiled and not info.cache_hit and len(list(tmp_path.glob("*.so"))) == 1
+    assert [f.name() for f in compiled] == ["nbo_test_first", "nbo_test_second"]
+    assert all(f.class_name() != "SXFunction" for f in compiled)
+    v = np.array([0.5, -1.0, 2.0])
+    assert float(compiled[0](v, 3.0)) == pytest.approx(3.0 * 5.25, rel=1e-14)
+    np.testing.assert_allclose(np.asarray(compiled[1](v)).ravel(), np.sin(v) + 0.5, rtol=1e-14)
+    again, info2 = cc.compiled_functions(fns, tmp_path, FLAGS)
+    assert info2.cache_hit and info2.library == info.library
+
+
 # ----- safety: nothing is loaded from where another user could have written -----------------
 @pytest.fixture
 def private_tmp(tmp_path, monkeypatch):
