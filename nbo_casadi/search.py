@@ -514,28 +514,29 @@ class SequenceScorer:
             # longer than scoring a chunk of candidates with it
             self.fixed = (ca.DM(self.x), ca.DM(self.base))
             self.base_messages = self._messages(self.base)
-            step_of_message = scoring.steps
-        self.delta = np.zeros((len(self.base_messages if self.split else self.base), n_options))
+            step_of = scoring.steps  # the plan step of each entry of m
+        else:  # the plan step of each comm entry of p, -1 elsewhere
+            steps = np.arange(1.0, H + 1.0)
+            marker = CommParams(
+                np.broadcast_to(steps[:, None, None], (H, N, L + 1)),
+                np.broadcast_to(steps[:, None], (H, st.n_pairs)),
+                steps,
+            )
+            step_of = problem.pack_params(inputs, marker) - self.base - 1.0
+        self.delta = np.zeros((len(step_of), n_options))
         self.comm_cost = np.zeros(n_options)
-        steps = np.arange(1.0, H + 1.0)
-        marker = CommParams(
-            np.broadcast_to(steps[:, None, None], (H, N, L + 1)),
-            np.broadcast_to(steps[:, None], (H, st.n_pairs)),
-            steps,
-        )
-        step_of = problem.pack_params(inputs, marker) - self.base - 1.0
         for o in range(1, max(len(opts) for opts in self.options)):
             at_o = tuple(opts[o] if o < len(opts) else None for opts in self.options)
             comm = encode_comm(st, agent, at_o, positions, sc.comm_range, paths)
             p_o = problem.pack_params(inputs, comm)
             if self.split:  # m and c_k of option o at every step k at once
-                delta, steps_of = self._messages(p_o) - self.base_messages, step_of_message
+                delta = self._messages(p_o) - self.base_messages
                 step_comm = problem.comm_costs(self.x, p_o, positions)
             else:
-                delta, steps_of = p_o - self.base, step_of
+                delta = p_o - self.base
             for k, opts in enumerate(self.options):
                 if o < len(opts):
-                    self.delta[:, self.offset[k] + o] = np.where(steps_of == k, delta, 0.0)
+                    self.delta[:, self.offset[k] + o] = np.where(step_of == k, delta, 0.0)
                     if self.split:
                         self.comm_cost[self.offset[k] + o] = step_comm[k]
         self.n_evaluated = 0
