@@ -15,7 +15,8 @@ the UAV states of everyone, its own memory) and nothing else, and returns a
   committed backup disks, which it keeps clear of).
 - ``fixed``: every step each UAV sends its current observation to its closest neighbour
   within direct range; only the joint kinematics are optimised, with beta = 0 and the benefit
-  of that fixed scheme booked in the trace.
+  of that fixed scheme booked in the trace; with ``planner.coordination: shared`` its own
+  kinematics against the others' broadcast plans, as ``nbo`` does.
 - ``centralized``: one planner per step fuses every measurement (``fuse_all``), books every
   UAV's sensing, no communication, and optimises all UAVs jointly.
 
@@ -449,6 +450,8 @@ def fixed_planner(scenario: Scenario) -> Planner:
     warm-start positions (with the ``nbo`` encoding, i.e. the paper's approximation). The
     message actually sent is the rule at the current positions, also when the solve fails.
     """
+    if scenario.coordination == "shared":
+        return shared_fixed_planner(scenario)
     structure = _structure(scenario)
     problem = build_problem(scenario, structure)
 
@@ -462,6 +465,33 @@ def fixed_planner(scenario: Scenario) -> Planner:
         decision = decide(problem, view, view.agent, result, x_guess)
         if sequence[0] is not None:  # the scheme is fixed: it sends even if the solve failed
             decision.message = (sequence[0][0], view.step)
+        return decision
+
+    return Planner("fixed", plan)
+
+
+def shared_fixed_planner(scenario: Scenario) -> Planner:
+    """Fixed communication with shared plans (``planner.coordination: shared``): the fixed
+    scheme of :func:`fixed_planner` on the shared-plan NLP of :func:`shared_planner`. The
+    agent plans its own H controls with beta = 0 against the others' broadcast plans
+    shifted a step, booking the rule's sequence at the warm start's positions (its own
+    nodes and the others' plans), and broadcasts its plan; the message sent is the rule
+    at the current positions, also when the solve fails."""
+    structure = dc_replace(_structure(scenario), own_sensor_only=True, shared_plans=True)
+    problem = build_problem(scenario, structure)
+
+    def plan(view: AgentView) -> Decision:
+        N = len(view.uav_states)
+        perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
+        inputs = dc_replace(frame_inputs(view, scenario, perm, 1), beta=0.0)
+        x_guess = problem.initial_guess(inputs.uav_states, view.previous_plan)
+        p_none = problem.pack_params(inputs, CommParams.none(structure))
+        positions = problem.positions(x_guess, p_none)
+        sequence = fixed_sequence(positions, 0, scenario.comm_range, structure.horizon)
+        result = solve_sequences(problem, inputs, 0, x_guess, [sequence])
+        decision = frame_decision(problem, view, perm, result, x_guess)
+        if sequence[0] is not None:  # the scheme is fixed: it sends even if the solve failed
+            decision.message = (int(perm[sequence[0][0]]), view.step)
         return decision
 
     return Planner("fixed", plan)

@@ -124,7 +124,7 @@ POLICIES = ("nbo", "greedy", "fixed", "centralized")
 SEARCHES = ("exhaustive", "fast")  # nbo_casadi.search.SEARCHES
 ECTG_MODES = ("none", "own", "team")  # nbo_casadi.cost_to_go
 ASSOCIATIONS = ("gnn", "jpda")  # nbo_casadi.tracker: gnn_associate | jpda_fuse
-COORDINATIONS = ("joint", "shared")  # nbo_casadi.policies: what an nbo agent plans
+COORDINATIONS = ("joint", "shared")  # nbo_casadi.policies: what an nbo or fixed agent plans
 PLAN_ROUNDS = ("one", "two", "sequential")  # nbo_casadi.simulation: how broadcast plans meet
 GUST_MODELS = ("gauss-markov", "toward-nearest")  # nbo_casadi.wind
 DYNAMICS = ("kinematic", "jsbsim")  # nbo_casadi.simulation.fly
@@ -175,8 +175,8 @@ class Scenario:
     )  # fmt: skip
     coordination: str = key(
         "planner.coordination", str, "joint",
-        "what an nbo agent plans: joint (every UAV's controls), shared (its own, against the "
-        "others' broadcast plans)",
+        "what an nbo or fixed agent plans: joint (every UAV's controls), shared (its own, "
+        "against the others' broadcast plans)",
         choices=COORDINATIONS, model=True,
     )  # fmt: skip
     neighbours: int = key(
@@ -706,7 +706,7 @@ def _check_size(
             )
     # a greedy agent plans its own UAV only, and so does a shared-plan one (the others' plans
     # are parameters; its sensor alone is booked); with planner.neighbours K, K + 1
-    own_only = policy == "greedy" or (policy == "nbo" and coordination == "shared")
+    own_only = policy == "greedy" or (policy in ("nbo", "fixed") and coordination == "shared")
     n_uavs = 1 if own_only else N
     if policy == "nbo" and neighbours:
         n_uavs = min(neighbours + 1, N)

@@ -52,6 +52,56 @@ def test_with_one_uav_the_shared_plan_is_the_joint_plan(two_uav, monkeypatch):
         assert db["cost"] == pytest.approx(da["cost"], rel=1e-9)
 
 
+def test_fixed_with_one_uav_plans_alike_joint_or_shared(two_uav):
+    """One UAV has no neighbour to send to: the fixed scheme is silent and its shared-plan
+    NLP is the joint one (the targets' recursions mapped: equal to rounding)."""
+    solo = replace(two_uav, steps=4, policy="fixed", uavs=[two_uav.to_dict()["uavs"][0]], n_uavs=1)
+    joint, shared = run(solo), run(_shared(solo))
+    for a, b in zip(joint.steps, shared.steps, strict=True):
+        (da,), (db,) = a["decisions"], b["decisions"]
+        assert da["message"] is None and db["message"] is None
+        np.testing.assert_allclose(b["uavs"], a["uavs"], rtol=1e-9)
+        np.testing.assert_allclose(db["control"], da["control"], rtol=1e-9, atol=1e-12)
+        assert db["cost"] == pytest.approx(da["cost"], rel=1e-9)
+
+
+def test_fixed_with_shared_plans_sends_by_the_rule_and_books_it_against_the_plans(three_uav):
+    """Shared fixed: each agent sends its current observation to its closest in-range
+    neighbour (world numbering), plans its own controls with beta = 0 booking the rule's
+    sequence at its warm start's positions, the others' from their broadcast plans, and
+    broadcasts its plan."""
+    from nbo_casadi.policies import closest_in_range, fixed_sequence, frame_inputs
+
+    sc = replace(_shared(three_uav), policy="fixed")
+    state = start(sc)
+    advance(state)
+    sense_and_track(state)
+    assert all(isinstance(p, BroadcastPlan) for p in state.world.plans)
+    planner = state.planner
+    N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
+    problem = build_problem(
+        sc, ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True)
+    )
+    for view in views(state):
+        d = planner.plan(view)
+        positions = view.uav_states[:, 0:2]
+        assert d.message == (closest_in_range(positions, view.agent, sc.comm_range), view.step)
+        assert d.broadcast is not None and d.broadcast.step == view.step
+        np.testing.assert_array_equal(d.planned_path, d.broadcast.states[:, 0:2])
+        # the booked sequence: the rule in the agent frame at the warm start's positions
+        perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
+        inputs = dc_replace(frame_inputs(view, sc, perm, 1), beta=0.0)
+        x0 = problem.initial_guess(inputs.uav_states, view.previous_plan)
+        frame = fixed_sequence(
+            problem.positions(x0, problem.pack_params(inputs, CommParams.none(problem.structure))),
+            0, sc.comm_range, H,
+        )  # fmt: skip
+        world = tuple(None if e is None else (int(perm[e[0]]), e[1]) for e in frame)
+        assert d.plan.sequence == world
+        without = planner.plan(dc_replace(view, plans=None))
+        assert without.plan.cost != d.plan.cost  # the others' plans enter its NLP
+
+
 def test_the_mapped_recursion_is_the_unrolled_one(three_uav, monkeypatch):
     """The shared-plan NLP with one target's recursion mapped over the targets has the cost
     terms and derivatives of the unrolled one."""
@@ -492,6 +542,7 @@ def test_the_size_cap_counts_one_planned_uav_for_shared_plans(two_uav):
         replace(two_uav, **big)
     sc = replace(two_uav, **big, **{"planner.coordination": "shared"})
     assert sc.n_uavs == 32 and data["planner"]["horizon"] == sc.horizon
+    assert replace(sc, policy="fixed").n_uavs == 32  # fixed plans its own UAV there too
 
 
 # ----- rounds (planner.plan_rounds) ----------------------------------------------------------

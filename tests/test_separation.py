@@ -353,7 +353,8 @@ def test_the_stress_slice_keeps_the_separation_for_every_policy(policy, monkeypa
     assert min(r["min_distance"] for r in rows) < 3 * S  # and the scenes do bring them close
 
 
-def test_the_stress_slice_keeps_the_separation_with_shared_plans():
+@pytest.mark.parametrize("policy", ["nbo", "fixed"])
+def test_the_stress_slice_keeps_the_separation_with_shared_plans(policy):
     """The same slice with planner.coordination shared: the protocol checks controls, not
     plans, so the guarantee holds for an agent planning against the others' plans."""
     tool = load_tool("stress_separation")
@@ -362,7 +363,7 @@ def test_the_stress_slice_keeps_the_separation_with_shared_plans():
         (name, {**spec, "planner": {**spec["planner"], "coordination": "shared"}})
         for name, spec in scenes
     ]
-    rows = [tool.run_scene((name, spec, "nbo", 8, 3)) for name, spec in shared]
+    rows = [tool.run_scene((name, spec, policy, 8, 3)) for name, spec in shared]
     assert_slice_kept_s(rows, recoverable=10)
 
 
