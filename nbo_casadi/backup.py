@@ -104,7 +104,20 @@ def backup_radius(V, scenario):
 def backup_disk(state, side, scenario):
     """(c, r) of the backup disk of ``state`` (p, q, V, theta) turning to ``side`` (+1 left,
     -1 right): c = p + rho (cos psi, sin psi), psi = theta + side (pi/2 - Delta/2), and r =
-    rho, or rho + 2 b T under a gust bound. Works on numpy arrays and CasADi symbols."""
+    rho, or rho + 2 b T under a gust bound; plus ``planner.disk_excess`` e. Works on numpy
+    arrays and CasADi symbols."""
+    centre, r = model_disk(state, side, scenario)
+    return centre, with_excess(r, scenario)
+
+
+def with_excess(r, scenario):
+    """r + e, e = ``planner.disk_excess`` (r itself where e = 0): how far a flight may go
+    outside the disk its model holds it to."""
+    return r + scenario.disk_excess if scenario.disk_excess > 0 else r
+
+
+def model_disk(state, side, scenario):
+    """:func:`backup_disk` without ``planner.disk_excess``: the disk of the model's flight."""
     m = ops(state, side)
     V, theta = state[2], state[3]
     rho = backup_radius(V, scenario)
@@ -144,7 +157,7 @@ def backup_control(
     if not robust(scenario):
         return np.array([0.0, side * scenario.phi_max])
     (centre, radius) = disk
-    circle = radius - gust_margin(scenario)
+    circle = radius - gust_margin(scenario) - scenario.disk_excess
     return np.array([0.0, loiter.aim_bank(state, np.ravel(centre), circle, side, scenario)])
 
 
@@ -198,6 +211,7 @@ def flown_backup_disk(state, side: int, scenario, bank: float, speed_ref: float)
         sc.speed_time_constant,
         sc.gust_bound,
         sc.robust_separation,
+        sc.disk_excess,
     )
     hit = _FLOWN_DISKS.get(key)
     if hit is None:
@@ -222,9 +236,9 @@ def _flown_backup_disk(s: np.ndarray, side: int, sc, b: float, ref: float):
         positions.append(s[0:2])
     else:
         raise ValueError(f"the backup's lags did not settle in {MAX_LAG_STEPS} steps")
-    centre, rho = backup_disk(s, side, sc)
+    centre, rho = model_disk(s, side, sc)
     far = max(float(np.hypot(*(p - np.ravel(centre)))) for p in positions)
-    return centre, max(rho, far) + 1e-6
+    return centre, with_excess(max(rho, far) + 1e-6, sc)
 
 
 def protocol_disk(state, side: int, scenario, autopilot=None, i: int = 0):
@@ -233,8 +247,12 @@ def protocol_disk(state, side: int, scenario, autopilot=None, i: int = 0):
     lags are flown, else :func:`backup_disk`."""
     if windowed(scenario):
         if autopilot is None:
-            return centre_loiter.loiter_disk(state, side, scenario, 0.0)
-        return centre_loiter.loiter_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
+            c, r = centre_loiter.loiter_disk(state, side, scenario, 0.0)
+        else:
+            c, r = centre_loiter.loiter_disk(
+                state, side, scenario, autopilot[0][i], autopilot[1][i]
+            )
+        return c, with_excess(r, scenario)
     if autopilot is None or not lagged(scenario):
         return backup_disk(state, side, scenario)
     return flown_backup_disk(state, side, scenario, autopilot[0][i], autopilot[1][i])
@@ -291,8 +309,11 @@ def outside_guarantee(scenario) -> str | None:
 
 
 def centre_uncertainty(scenario) -> float:
-    """b T [m]: how far a gust may move the disk of the state a control leads to."""
-    return scenario.gust_bound * scenario.T if robust(scenario) else 0.0
+    """b T + d [m]: how far a gust (b T, under a gust bound) and the world's departure from
+    the model (d = ``planner.centre_shift``) may move the disk of the state a control leads
+    to."""
+    gust = scenario.gust_bound * scenario.T if robust(scenario) else 0.0
+    return gust + scenario.centre_shift if scenario.centre_shift > 0 else gust
 
 
 def margins(states: np.ndarray, sides, scenario, disks=None) -> np.ndarray:

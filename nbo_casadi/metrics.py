@@ -18,13 +18,18 @@
   step's decisions build or load the NLPs);
 - minimum UAV distance: min over the run's steps and UAV pairs of the simulated distance
   |p_a - p_b| (``min_uav_distance``), and the same along the straight flight between steps
-  (``min_uav_distance_between_steps``, <= the former); with a minimum separation, the steps
+  (``min_uav_distance_between_steps``, <= the former; in a flown world along the FDM's
+  ticks, straight between them); with a minimum separation, the steps
   that come closer than it, at the step or on the way to the next (``separation_violations``),
   and the decisions whose chosen plan fell short of it (``planned_separation_violations``);
   whether the start was recoverable (``recoverable_start``: every pair certified, docs/model.md,
   11; None with no separation), the steps with an uncertified pair (``uncertified_steps``) and
   the decisions that flew their backup circle instead of the plan (``backup_decisions``) or
   a blend between the two (``blended_decisions``);
+- in a flown world with a minimum separation (docs/model.md, 16): ``max_flown_excess`` and
+  ``max_flown_shift``, the largest departures of the flight from the protocol's model, and
+  ``steps_beyond_model``, the steps in which some UAV departed more than the scenario's
+  ``planner.disk_excess`` or ``planner.centre_shift``;
 - with sensing on (docs/model.md, 4a): ``track_swaps``, per agent and step the tracks whose
   assigned truth (the least-squared-distance assignment of tracks to targets) changed since
   the step before, summed; ``missed_detections`` and ``false_alarms`` over all scans.
@@ -213,6 +218,20 @@ def summarize(step_log: Sequence[dict]) -> dict:
         ),
         **_network_faults(step_log),
         **_sensing(step_log),
+        **_flight(step_log),
+    }
+
+
+def _flight(step_log: Sequence[dict]) -> dict:
+    """A flown world's departures from the protocol's model (nbo_casadi.simulation.
+    flight_departures): the largest excess and shift [m] and the steps in which some UAV
+    went beyond planner.disk_excess or planner.centre_shift; nothing for other worlds."""
+    if not step_log or "flown_excess" not in step_log[0]:
+        return {}
+    return {
+        "max_flown_excess": float(max(max(s["flown_excess"]) for s in step_log)),
+        "max_flown_shift": float(max(max(s["flown_shift"]) for s in step_log)),
+        "steps_beyond_model": sum(bool(s["beyond_model"]) for s in step_log),
     }
 
 

@@ -224,6 +224,19 @@ class Scenario:
         "(false: the calm, lag-free backups and margins, to measure what the robust ones buy)",
         model=True,
     )  # fmt: skip
+    disk_excess: float = key(
+        "planner.disk_excess", float, 0.0,
+        "e [m]: how far outside its model's backup disk a UAV's flight may go (the flown "
+        "aircraft's, measured by tools/flight_tracking_error.py): every disk is e wider",
+        bounds=(0.0, 200.0), model=True,
+    )  # fmt: skip
+    centre_shift: float = key(
+        "planner.centre_shift", float, 0.0,
+        "d [m]: how far the disk of the state a control reaches may lie from the model's "
+        "(centre distance plus radius growth; measured like planner.disk_excess): proposals "
+        "keep d more margin",
+        bounds=(0.0, 200.0), model=True,
+    )  # fmt: skip
     comm_budget: float = key(
         "planner.comm_budget", float, 0.0,
         "C: each agent's mean comm cost per step over the run, met by adapting its beta "

@@ -25,6 +25,15 @@ moved along the arc the step's turn flies instead of the explicit Euler chord,
 
 sinc(x) = sin(x) / x: the chord of a circular arc of length Vbar T that turns by omega T.
 
+The departures the separation protocol keeps margins for (docs/model.md, 11 and 16; the
+world logs them, ``nbo_casadi.simulation.flight_departures``): per UAV step, the *excess*,
+how far outside its committed disk (as the protocol's model computes it) the flight went at
+any FDM tick, and, per step flown on a control, the *shift* of the disk the UAV reached
+from the one the protocol predicted. Their largest values over the runs are what
+``planner.disk_excess`` and ``planner.centre_shift`` must cover; ``--disk-excess`` and
+``--centre-shift`` fly the runs with such margins (``tools/stress_separation.py --margins
+measured`` flies the stress set with them).
+
 Reported as p50, p99.9 and max over the steps of each air (calm, or
 ``--gust-std`` sigma
 Gauss-Markov gusts and a ``--wind`` mean wind flown as the FDM's wind). Scenes: the paper's
@@ -62,6 +71,10 @@ def prediction_keys(args, air: str) -> dict:
         keys["uav.bank_time_constant"] = args.bank_time_constant
     if args.speed_time_constant > 0:
         keys["uav.speed_time_constant"] = args.speed_time_constant
+    if args.disk_excess > 0:
+        keys["planner.disk_excess"] = args.disk_excess
+    if args.centre_shift > 0:
+        keys["planner.centre_shift"] = args.centre_shift
     if air == "gusts":
         keys.update({"wind.velocity": list(args.wind), "wind.gust_std": args.gust_std})
     return keys
@@ -82,7 +95,8 @@ def scenarios(args, air: str) -> list:
     """(scenario, seed) of every run of the air: each scene under each policy and seed,
     then the first ``args.stress`` stress scenes under each policy (seed None: the
     scenario's), flown on JSBSim as the stress tool's flown family flies them (nominal
-    margins); all with :func:`prediction_keys`."""
+    margins, or with ``--margins measured`` the lag-aware protocol); all with
+    :func:`prediction_keys`."""
     keys = prediction_keys(args, air)
     runs = [
         (parse_scenario(flown_scene(name, args), name, {"policy": policy, **keys}), seed)
@@ -94,7 +108,7 @@ def scenarios(args, air: str) -> list:
         sys.path.insert(0, str(ROOT / "tools"))
         import stress_separation as stress
 
-        flown = {**stress.flown_keys("nominal"), **keys}
+        flown = {**stress.flown_keys(args.margins), **keys}
         runs += [
             (stress.scene_scenario(name, stress.flown_spec(spec), policy, 12, 4, flown), None)
             for name, spec in stress.stress_scenes(args.stress, max_uavs=4)
@@ -141,6 +155,26 @@ def step_errors(result, step: str = "euler") -> np.ndarray:
     return np.array(out)
 
 
+def departures(result) -> tuple[np.ndarray, np.ndarray]:
+    """(excess of every UAV step, shift of every step flown on a control) [m] from a flown
+    run's log (module docstring); empty without a minimum separation."""
+    excess, shift = [], []
+    for rec in result.steps:
+        if "flown_excess" not in rec:
+            continue
+        excess += rec["flown_excess"]
+        shift += [d for d, dec in zip(rec["flown_shift"], rec["decisions"], strict=True)
+                  if dec.get("blend", 1.0) != 0.0]  # fmt: skip
+    return np.array(excess), np.array(shift)
+
+
+def spread(x: np.ndarray) -> dict:
+    """p50, p99.9 and max of x (None where x is empty)."""
+    if not len(x):
+        return {"p50": None, "p99.9": None, "max": None}
+    return {q: float(np.percentile(x, v)) for q, v in (("p50", 50), ("p99.9", 99.9), ("max", 100))}
+
+
 def quantiles(e: np.ndarray) -> dict:
     return {
         name: {
@@ -181,27 +215,44 @@ def main(argv=None) -> int:
         help="also the first K scenes of tools/stress_separation.py's stress set (2-4 UAVs, "
         "flown as its flown family with the nominal margins, 12 steps, H = 4), one run each",
     )
+    p.add_argument(
+        "--margins",
+        default="nominal",
+        choices=["nominal", "measured"],
+        help="the stress scenes' protocol: the calm, lag-free margins, or the lag-aware one "
+        "with --disk-excess and --centre-shift (tools/stress_separation.py's)",
+    )
+    p.add_argument("--disk-excess", type=float, default=0.0, help="planner.disk_excess [m]")
+    p.add_argument("--centre-shift", type=float, default=0.0, help="planner.centre_shift [m]")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     report = {"args": {k: v for k, v in vars(args).items() if k != "json"}, "airs": {}}
     for air in args.airs:
-        errors, wall = [], 0.0
+        errors, excess, shift, closer, wall = [], [], [], 0, 0.0
         for sc, seed in scenarios(args, air):
             t0 = time.perf_counter()
             r = run(sc, seed=seed)
             wall += time.perf_counter() - t0
             errors.append(step_errors(r, args.step))
+            x, d = departures(r)
+            excess.append(x)
+            shift.append(d)
+            closer += r.metrics["separation_violations"]
         e = np.concatenate(errors)
         T = 1.0
         q = quantiles(e)
         q["steps"] = int(len(e))
         q["drift_speed_bound_m_s"] = q["position_m"]["max"] / T
         q["wall_time_s"] = wall
+        q["disk_excess_m"] = spread(np.concatenate(excess))
+        q["centre_shift_m"] = spread(np.concatenate(shift))
+        q["steps_closer_than_s"] = int(closer)
         report["airs"][air] = q
-        print(f"{air}: {len(e)} UAV steps, run time {wall:.1f} s")
-        for k in ("position_m", "heading_deg", "speed_m_s"):
+        print(f"{air}: {len(e)} UAV steps, run time {wall:.1f} s, {closer} steps closer than s")
+        for k in ("position_m", "heading_deg", "speed_m_s", "disk_excess_m", "centre_shift_m"):
             v = q[k]
-            print(f"  {k:12s} p50 {v['p50']:.3f}  p99.9 {v['p99.9']:.3f}  max {v['max']:.3f}")
+            if v["max"] is not None:
+                print(f"  {k:14s} p50 {v['p50']:.3f}  p99.9 {v['p99.9']:.3f}  max {v['max']:.3f}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     return 0

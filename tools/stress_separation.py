@@ -138,8 +138,10 @@ GAUSSIAN = ("gusts", "mixed")  # the families that fly Gauss-Markov gusts: a rat
 GUARANTEED = {
     "robust": ("calm", "wind", "lags", "adversarial", "lagged-adversarial", "lags-adversarial"),
     "nominal": ("calm", "wind"),
+    # the flown world, for flights within the measured departures (rows' steps_beyond_model)
+    "measured": ("calm", "wind", "flown"),
 }
-MARGINS = ("robust", "nominal")
+MARGINS = ("robust", "nominal", "measured")
 STARTS = ("recoverable", "drawn")
 BOUND_STEP = 0.5  # m/s: the Gaussian families' gust bounds are k sigma rounded up to this
 WIND_MAX = 15.0  # m/s: the largest mean wind drawn
@@ -171,14 +173,26 @@ def _flown_model():
     return load_scenario(ROOT / FLOWN_FILE)
 
 
+# the flown aircraft's departures from the lag-aware protocol's model (docs/model.md, 16:
+# tools/flight_tracking_error.py's largest, rounded up) and the bank lag it models
+MEASURED = {
+    "uav.bank_time_constant": 0.4,
+    "planner.disk_excess": 0.0,
+    "planner.centre_shift": 0.0,
+}
+
+
 def flown_keys(margins: str = "robust") -> dict:
     """The dotted keys of the flown family on the shipped model (module docstring): JSBSim,
     the flight scene's speed band, and with ``robust`` margins the largest gust bound that
-    band rejects (less 0.01 m/s: it is known to 1e-3)."""
+    band rejects (less 0.01 m/s: it is known to 1e-3); with ``measured`` the lag-aware
+    protocol with the flown aircraft's measured departures (:data:`MEASURED`)."""
     fm = _flown_model()
     keys = {"world.dynamics": "jsbsim", "uav.speed_min": fm.v_min, "uav.speed_max": fm.v_max}
     if margins == "robust":
         keys["wind.gust_bound"] = round(largest_bound(fm) - 0.01, 3)
+    elif margins == "measured":
+        keys.update(MEASURED)
     else:
         keys["planner.robust_separation"] = False
     return keys
@@ -279,6 +293,8 @@ def world_draws(
     bound the UAVs reject), ``nominal`` flies the calm-air margins."""
     if family not in WORLDS:
         raise ValueError(f"unknown world {family!r} (known: {', '.join(WORLDS)})")
+    if margins == "measured" and family not in ("calm", "flown"):
+        raise ValueError(f"the measured margins are the flown world's, not the {family!r} world's")
     nominal = {"planner.robust_separation": False} if margins == "nominal" else {}
     if family == "calm":
         return [{} for _ in range(count)]
@@ -512,6 +528,9 @@ def run_scene(args: tuple) -> dict:
     if family is not None:
         row["world"], row["disturbance"], row["spread"] = family, disturbance, factor
         row["pair_steps"], row["pair_violations"] = pair_steps(steps_log, sc)
+        if "steps_beyond_model" in m:  # a flown world's departures from the protocol's model
+            for key in ("max_flown_excess", "max_flown_shift", "steps_beyond_model"):
+                row[key] = m[key]
         if row["violations"]:
             row["rerun"] = rerun_command(name, spec, policy, steps, horizon, family, disturbance)
     return row
@@ -594,6 +613,10 @@ def world_summary(rows: list[dict]) -> dict:
             "violations_by_kind": dict(sorted(kinds.items())),
             "errors": sum(r["error"] is not None for r in sel),
         }
+        if any("steps_beyond_model" in r for r in sel):
+            out[family]["max_flown_excess"] = max(r["max_flown_excess"] for r in sel)
+            out[family]["max_flown_shift"] = max(r["max_flown_shift"] for r in sel)
+            out[family]["steps_beyond_model"] = sum(r["steps_beyond_model"] for r in sel)
     return out
 
 
@@ -629,7 +652,9 @@ def main(argv=None) -> int:
         choices=MARGINS,
         default="robust",
         help="robust (the default): the separation kept for the drawn gusts at --bound-sigmas "
-        "sigma, for the adversary's bound and for the lags; nominal: the calm-air margins",
+        "sigma, for the adversary's bound and for the lags; nominal: the calm-air margins; "
+        "measured (flown world): the lag-aware protocol with the flown aircraft's measured "
+        "departures",
     )
     ap.add_argument(
         "--bound-sigmas",
@@ -767,6 +792,13 @@ def _print_worlds(worlds: dict, gust_bound: float) -> None:
             f"{v['violation_steps_recoverable']:7d} {v['violation_steps_not_recoverable']:8d} "
             f"{v['least_distance']:8.2f}  {rate}"
         )
+    for family, v in worlds.items():
+        if "steps_beyond_model" in v:
+            print(
+                f"{family}: departures from the protocol's model: excess up to "
+                f"{v['max_flown_excess']:.2f} m, shift up to {v['max_flown_shift']:.2f} m; "
+                f"{v['steps_beyond_model']} steps beyond the margins kept for them"
+            )
     for family, v in worlds.items():
         if v["spread_starts"]:
             print(

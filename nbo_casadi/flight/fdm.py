@@ -98,6 +98,7 @@ class FlownUAV:
         self.autopilot.command(0.0, V)
         self.theta = theta
         self.speed_ref = V
+        self.path = np.array([[x, y]])  # the last step's positions at every tick
 
     def set_wind(self, wind) -> None:
         """The FDM's steady wind: (east, north) [m/s], from the scenario's (wx, wy)."""
@@ -132,7 +133,7 @@ class FlownUAV:
     def state(self) -> np.ndarray:
         """(x, y, V, theta): the FDM's position, true airspeed and air-relative heading."""
         f = self.fdm
-        x, y = to_local(f["position/lat-geod-rad"], f["position/long-gc-rad"], self.h)
+        x, y = self.position()
         north = f["velocities/v-north-fps"] - f["atmosphere/total-wind-north-fps"]
         east = f["velocities/v-east-fps"] - f["atmosphere/total-wind-east-fps"]
         theta = self.theta + _wrap(math.atan2(north, east) - self.theta)
@@ -142,17 +143,26 @@ class FlownUAV:
         """The flown bank in the scenario's sense (> 0 turns left): minus the FDM's phi."""
         return -float(self.fdm["attitude/phi-rad"])
 
+    def position(self) -> tuple[float, float]:
+        """(x, y): the FDM's position in the scenario's frame."""
+        f = self.fdm
+        return to_local(f["position/lat-geod-rad"], f["position/long-gc-rad"], self.h)
+
     def fly(self, control, T: float, v_min: float, v_max: float, drift=None) -> np.ndarray:
-        """One guidance step (module docstring): the next (x, y, V, theta)."""
+        """One guidance step (module docstring): the next (x, y, V, theta); the step's
+        positions at every tick, from its start, in :attr:`path` (T / dt + 1, 2)."""
         f_cmd, phi = float(control[0]), float(control[1])
         self.set_wind((0.0, 0.0) if drift is None else drift)
         ticks = int(round(T / self.dt))
         end_ref = float(np.clip(self.speed_ref + f_cmd * T, v_min, v_max))
         self.autopilot.command(-phi, end_ref)
+        path = [self.position()]
         for n in range(1, ticks + 1):
             self.autopilot.set_speed(float(np.clip(self.speed_ref + f_cmd * n * self.dt,
                                                    v_min, v_max)))  # fmt: skip
             self.tick()
+            path.append(self.position())
+        self.path = np.array(path)
         self.speed_ref = end_ref
         s = self.state()
         self.theta = float(s[3])
