@@ -290,6 +290,13 @@ def outside_guarantee(scenario) -> str | None:
     if sc.min_separation <= 0 or sc.n_uavs < 2:
         return None
     if sc.dynamics != "kinematic":
+        if sc.disk_excess > 0 or sc.centre_shift > 0:
+            return (
+                f"the UAVs fly on {sc.dynamics} (world.dynamics); the separation is kept for "
+                f"flights within planner.disk_excess = {sc.disk_excess:g} m and "
+                f"planner.centre_shift = {sc.centre_shift:g} m of the protocol's model, "
+                "bounds measured, not proved (each run counts its steps_beyond_model)"
+            )
         return (
             f"the UAVs fly on {sc.dynamics} (world.dynamics), whose step departs from the "
             "kinematic model the protocol assumes (docs/model.md, 16: the tracking error)"

@@ -252,6 +252,64 @@ def test_the_flown_world_is_outside_the_separation_guarantee(jsbsim):
     assert outside_guarantee(kin) is None
 
 
+def test_measured_margins_name_their_bounds_and_stay_outside_the_proof(jsbsim):
+    from nbo_casadi.backup import outside_guarantee
+
+    keys = {"planner.disk_excess": 2.0, "planner.centre_shift": 9.5}
+    flown = load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"), keys)
+    why = outside_guarantee(flown)
+    assert "planner.disk_excess = 2 m" in why and "planner.centre_shift = 9.5 m" in why
+
+
+def test_a_flown_run_logs_its_departures_from_the_protocols_model(jsbsim):
+    """Each step's shift is the distance of the disk a control reached from the one the
+    protocol predicted (recomputed here from the logged states, banks and speed references
+    with the lag-aware protocol's own step and disk); the excess is at least the start's
+    least the distance outside the committed disk (logged the step before) of both ends of
+    the step, its first and last ticks; the least distance along a step is over the FDM's
+    ticks, at most the steps' own; a step beyond the margins is listed."""
+    from nbo_casadi import backup
+    from nbo_casadi.kinematics import flown_step
+    from nbo_casadi.simulation import run
+
+    keys = {"steps": 6, "uav.bank_time_constant": 0.4, "planner.centre_shift": 3.0}
+    sc = load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"), keys)
+    r = run(sc, seed=1)
+    steps = r.steps
+    for k in range(len(steps) - 1):
+        rec, nxt = steps[k], steps[k + 1]
+        for i in range(len(rec["uavs"]) if k else 0):
+            cx, cy, radius = steps[k - 1]["backup_disks"][i]
+            for p in (rec["uavs"][i], nxt["uavs"][i]):
+                outside = math.hypot(p[0] - cx, p[1] - cy) - radius
+                assert rec["flown_excess"][i] >= outside - 1e-9
+        for i, d in enumerate(rec["decisions"]):
+            if d["blend"] == 0.0:
+                assert rec["flown_shift"][i] == 0.0
+                continue
+            s, b, ref = flown_step(
+                rec["uavs"][i], d["control"], sc, None, rec["flown_banks"][i], rec["speed_refs"][i]
+            )
+            side = nxt["backup_sides"][i]
+            hat = backup.flown_backup_disk(s, side, sc, b, ref)
+            got = backup.flown_backup_disk(
+                nxt["uavs"][i], side, sc, nxt["flown_banks"][i], nxt["speed_refs"][i]
+            )
+            shift = math.hypot(*(np.ravel(got[0]) - np.ravel(hat[0]))) + max(0.0, got[1] - hat[1])
+            assert rec["flown_shift"][i] == pytest.approx(shift, abs=1e-9)
+            beyond = rec["flown_shift"][i] > 3.0 + 1e-6 or rec["flown_excess"][i] > 1e-6
+            assert (i in rec["beyond_model"]) == beyond
+        assert rec["min_uav_distance_to_next"] <= min(
+            rec["min_uav_distance"], nxt["min_uav_distance"]
+        )
+    m = r.metrics
+    assert m["max_flown_shift"] == max(max(s["flown_shift"]) for s in steps) > 0.0
+    assert m["steps_beyond_model"] == sum(bool(s["beyond_model"]) for s in steps)
+    kinematic = run(load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"), {
+        "steps": 2, "world.dynamics": "kinematic"}))  # fmt: skip
+    assert "flown_excess" not in kinematic.steps[0] and "max_flown_shift" not in kinematic.metrics
+
+
 def test_flight_twin_pairs_a_flown_run_with_its_kinematic_twin(jsbsim, tmp_path):
     """tools/flight_twin.py: both runs start at the scenario's states, the first step's
     command is the same (same state, same draws), so after it the two paths differ by one

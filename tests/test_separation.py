@@ -321,6 +321,59 @@ def test_a_proposal_that_cannot_be_certified_becomes_the_backup(two_uav):
     assert not backup.propose(1, -right, states, sides, sc).backup
 
 
+def test_the_disk_excess_widens_every_protocol_disk_and_leaves_the_backups_alone(two_uav):
+    """planner.disk_excess e: the calm disk, the lagged flown disk and the gust loiter's
+    committed disk are e wider about the same centre; the loiter still aims at its circle."""
+    state = np.array([10.0, -5.0, 22.0, 0.3])
+    e = 3.5
+    for keys in (
+        {},
+        {"uav.bank_time_constant": 0.5, "uav.speed_time_constant": 1.0},
+        {"wind.gust_bound": 1.0},
+    ):
+        sc = replace(two_uav, **{"uav.min_separation": S, **keys})
+        wide = replace(sc, **{"planner.disk_excess": e})
+        for side in (1, -1):
+            c, r = backup.protocol_disk(state, side, sc, backup.start_autopilot(state[None]))
+            cw, rw = backup.protocol_disk(state, side, wide, backup.start_autopilot(state[None]))
+            np.testing.assert_array_equal(cw, c)
+            assert rw == pytest.approx(r + e, abs=1e-12)
+            if keys.get("wind.gust_bound"):  # the aim law about the same circle
+                np.testing.assert_allclose(
+                    backup.backup_control(side, wide, state, (cw, rw)),
+                    backup.backup_control(side, sc, state, (c, r)),
+                    atol=1e-12,
+                )
+    calm = replace(two_uav, **{"uav.min_separation": S})
+    wide = replace(calm, **{"planner.disk_excess": e})  # the NLP's rows' disks too
+    assert backup.backup_disk(state, 1, wide)[1] == pytest.approx(
+        backup.backup_disk(state, 1, calm)[1] + e, abs=1e-12
+    )
+
+
+def test_a_proposal_keeps_the_centre_shift_as_margin(two_uav):
+    """planner.centre_shift d: a control whose next disk clears a partner's by less than d
+    is proposed as the backup (and is not settled as it is); by more, as it is."""
+    sc = replace(two_uav, **{"uav.min_separation": S})
+    states = np.array([[0.0, 0.0, 20.0, np.pi / 2], [100.0, 0.0, 30.0, np.pi]])
+    sides = np.array([1, 1])
+    left = np.array([0.0, sc.phi_max])
+    nxt = uav_step_clipped(states[1], left, sc.T, sc.g, sc.v_min, sc.v_max)
+    other = backup.backup_disk(states[0], 1, sc)
+    best = max(backup.disk_margin(backup.backup_disk(nxt, s_, sc), other, S) for s_ in (1, -1))
+    assert best > 0.5
+    below = replace(sc, **{"planner.centre_shift": best - 0.25})
+    above = replace(sc, **{"planner.centre_shift": best + 0.25})
+    assert not backup.propose(1, left, states, sides, below).backup
+    prop = backup.propose(1, left, states, sides, above)
+    assert prop.backup and "0.25 m short" in prop.reason
+    as_is = backup.Proposal(1, left, 1, False)
+    first = backup.Proposal(0, backup.backup_control(1, sc), 1, True, "test")
+    assert backup.accepted(1, [first, as_is], states, sides, below, 0)[2] == 1.0
+    assert backup.accepted(1, [first, as_is], states, sides, above, 0)[2] < 1.0
+    assert backup.centre_uncertainty(above) == best + 0.25
+
+
 # ----- the closed loop -------------------------------------------------------------------------
 STRESS_SLICE = 12  # scenes of tools/stress_separation.py: each kind three times, N = 2..4
 
