@@ -40,6 +40,13 @@ once never comes closer than s, at the steps or between them, whatever the plann
 and whether or not their solves succeed. A pair that starts uncertified (the start is not
 in the recoverable set) is logged each step; its planners minimise its disks' shortfall,
 and once certified it stays so.
+
+Off the model by a measured departure. A world whose flight departs from the protocol's model
+(the flown aircraft, docs/model.md, 16) by at most e outside the committed disk at any
+instant (``planner.disk_excess``) and whose reached disks lie within d of the predicted
+ones (``planner.centre_shift``: centre distance plus radius growth) keeps the induction
+when every disk is e wider and a control's disk needs d against a committed disk and 2 d
+against another control's, as a gust bound's b T does.
 """
 
 from __future__ import annotations

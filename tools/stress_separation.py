@@ -177,8 +177,8 @@ def _flown_model():
 # tools/flight_tracking_error.py's largest, rounded up) and the bank lag it models
 MEASURED = {
     "uav.bank_time_constant": 0.4,
-    "planner.disk_excess": 0.0,
-    "planner.centre_shift": 0.0,
+    "planner.disk_excess": 5.0,
+    "planner.centre_shift": 20.0,
 }
 
 
