@@ -35,6 +35,7 @@ import numpy as np
 
 from . import backup, wind
 from .budget import CommBudget
+from .flight import departures
 from .kinematics import flown_step
 from .metrics import (
     location_error,
@@ -607,52 +608,15 @@ def fly(
     return np.array(out)
 
 
-def predicted_disk(state, decision: Decision, scenario: Scenario, pilot, i: int):
-    """The disk the protocol predicts UAV ``i`` reaches flying its settled decision from
-    ``state`` with the autopilot ``pilot``: its model's next state's, on the decided side."""
-    nxt, after = backup.protocol_step(state, decision.control, scenario, pilot, i)
-    return backup.protocol_disk(nxt, decision.side, scenario, after, i)
-
-
-def tick_distance(paths: np.ndarray) -> float | None:
-    """min over UAV pairs a < b and the step's FDM ticks of |p_a - p_b|, each UAV straight
-    between ticks: the flown world's least distance along a step. ``paths`` (N, n + 1, 2):
-    every UAV's positions at the step's ticks (:attr:`FlownUAV.path`). None for one UAV."""
-    if len(paths) < 2:
-        return None
-    a, b = np.triu_indices(len(paths), 1)
-    r = paths[a] - paths[b]
-    return float(np.min(np.linalg.norm(closest_point(r[:, :-1], r[:, 1:]), axis=-1)))
-
-
-def flight_departures(
-    scenario: Scenario, step: int, paths: np.ndarray, committed: list, predicted: list,
-    reached: list,
-) -> tuple[list[float], list[float]]:  # fmt: skip
-    """How far the flown step departed from the protocol's model, per UAV (docs/model.md,
-    16): the excess, max over the step's ticks of |x(t) - c| - (r - e) for its committed
-    disk (c, r) at the step's start (e = ``planner.disk_excess``; the disk the model holds
-    it to is r - e), and, for a UAV that flew a control, the shift |c' - c_hat| +
-    max(0, r' - r_hat) of the disk it reached from the one the protocol predicted for the
-    control (0 for a backup, which keeps its disk). Positions in the protocol's axes."""
-    sc = scenario
+def protocol_paths(scenario: Scenario, step: int, paths: np.ndarray) -> np.ndarray:
+    """The flown UAVs' tick positions of ``step`` (N, n + 1, 2) in the protocol's axes: the
+    air mass of the mean wind (:func:`protocol_in_air_mass`, at each tick's time), else the
+    ground."""
     pts = np.asarray(paths, float)
-    if protocol_in_air_mass(sc):
-        ticks = np.arange(pts.shape[1]) / (pts.shape[1] - 1)
-        pts = pts - np.asarray(sc.wind, float) * ((step + ticks[:, None]) * sc.T)
-    excess = [
-        float(np.max(np.hypot(*(p - np.ravel(c)).T)) - (r - sc.disk_excess))
-        for p, (c, r) in zip(pts, committed, strict=True)
-    ]
-    shift = [
-        0.0
-        if hat is None
-        else float(
-            np.hypot(*np.ravel(np.ravel(got[0]) - np.ravel(hat[0]))) + max(0.0, got[1] - hat[1])
-        )
-        for hat, got in zip(predicted, reached, strict=True)
-    ]
-    return excess, shift
+    if not protocol_in_air_mass(scenario):
+        return pts
+    ticks = np.arange(pts.shape[1]) / (pts.shape[1] - 1)
+    return pts - np.asarray(scenario.wind, float) * ((step + ticks[:, None]) * scenario.T)
 
 
 def act(state: RunState, decisions: list[Decision]) -> dict:
@@ -755,14 +719,16 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
         here, pilot = protocol_states(s, world.uav_states, k), autopilot(world)
         committed = world.backup_disks or backup.disks_of(here, world.backup_sides, s, pilot)
         predicted = [
-            None if d.blend == 0.0 else predicted_disk(here[i], d, s, pilot, i)
+            None
+            if d.blend == 0.0
+            else departures.predicted_disk(here[i], d.control, d.side, s, pilot, i)
             for i, d in enumerate(decisions)
         ]
     next_states = fly(s, world, [d.control for d in decisions], drifts)
     # the least distance during the step to k+1 (the flown world's along its FDM ticks); a
     # step closer than the separation, at k or on the way, is marked (never silent)
     if world.flight is not None:
-        along = tick_distance(np.array([uav.path for uav in world.flight]))
+        along = departures.tick_distance(np.array([uav.path for uav in world.flight]))
     else:
         along = min_pair_distance(positions, next_states[:, 0:2])
     record["min_uav_distance_to_next"] = along
@@ -789,16 +755,10 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
             reached = world.backup_disks or backup.disks_of(
                 protocol_states(s, next_states, k + 1), world.backup_sides, s, autopilot(world)
             )
-            excess, shift = flight_departures(
-                s, k, np.array([uav.path for uav in world.flight]), committed, predicted, reached
-            )
+            paths = protocol_paths(s, k, np.array([uav.path for uav in world.flight]))
+            excess, shift = departures.departures(s, paths, committed, predicted, reached)
             record["flown_excess"], record["flown_shift"] = excess, shift
-            # the UAVs whose flight this step broke the departures the protocol keeps margins for
-            record["beyond_model"] = [
-                i
-                for i, (e, d) in enumerate(zip(excess, shift, strict=True))
-                if e > s.disk_excess + backup.MARGIN_TOL or d > s.centre_shift + backup.MARGIN_TOL
-            ]
+            record["beyond_model"] = departures.beyond(s, excess, shift)
     if world.plans is not None:  # broadcast beside the proposals, read at the next step
         world.plans = [d.broadcast for d in decisions]
     state.log.append(record)
