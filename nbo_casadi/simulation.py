@@ -727,8 +727,10 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     next_states = fly(s, world, [d.control for d in decisions], drifts)
     # the least distance during the step to k+1 (the flown world's along its FDM ticks); a
     # step closer than the separation, at k or on the way, is marked (never silent)
-    if world.flight is not None:
-        along = departures.tick_distance(np.array([uav.path for uav in world.flight]))
+    if world.flight is not None:  # and each pair's, which the straight lines cannot give
+        pairs = departures.pair_tick_distances(np.array([uav.path for uav in world.flight]))
+        record["pair_distances_to_next"] = pairs.tolist()
+        along = float(np.min(pairs)) if len(pairs) else None
     else:
         along = min_pair_distance(positions, next_states[:, 0:2])
     record["min_uav_distance_to_next"] = along

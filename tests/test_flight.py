@@ -35,6 +35,44 @@ def jsbsim():
 # --- frames (no FDM) -----------------------------------------------------------------------
 
 
+def test_the_least_distance_along_the_ticks_is_the_pairs_closest_approach():
+    """Two UAVs crossing at right angles, 20 m/s east from (-50, 0) and north from
+    (0, -40): their relative position r(t) = (20 t - 50, -20 t + 40) comes nearest at
+    t = 2.25 s, |r| = 5 sqrt(2); a third far away; sampled at 100 Hz over 4 s."""
+    from nbo_casadi.flight.departures import pair_tick_distances
+
+    t = np.linspace(0.0, 4.0, 401)
+    paths = np.array([
+        np.column_stack([-50 + 20 * t, 0 * t]),
+        np.column_stack([0 * t, -40 + 20 * t]),
+        np.column_stack([500 + 0 * t, 500 + 0 * t]),
+    ])  # fmt: skip
+    d01, d02, d12 = pair_tick_distances(paths)
+    assert d01 == pytest.approx(5 * math.sqrt(2), abs=1e-9)
+    assert d02 == pytest.approx(math.hypot(500 - 30, 500), abs=1e-9)  # UAV 0's end, (30, 0)
+    assert d12 == pytest.approx(math.hypot(500, 500 - 40), abs=1e-9)  # UAV 1's end, (0, 40)
+
+
+def test_departures_by_hand():
+    """A flight 1.5 m outside its model's disk (radius 50 - e, e = 1.5) and a reached disk
+    3 m from the predicted one and 0.5 m wider: excess 1.5, shift 3.5, beyond d = 3 by the
+    shift alone; a backup's shift is 0."""
+    from types import SimpleNamespace
+
+    from nbo_casadi.flight.departures import beyond, departures
+
+    sc = SimpleNamespace(disk_excess=1.5, centre_shift=3.0)
+    path = np.array([[[0.0, 48.5], [0.0, 50.0], [0.0, 50.0]], [[0.0, 0.0]] * 3])
+    committed = [(np.array([0.0, 0.0]), 50.0), (np.array([0.0, 10.0]), 20.0)]
+    predicted = [(np.array([[1.0], [1.0]]), 20.0), None]
+    reached = [(np.array([4.0, 1.0]), 20.5), (np.array([9.0, 9.0]), 20.0)]
+    excess, shift = departures(sc, path, committed, predicted, reached)
+    assert excess == pytest.approx([50.0 - 48.5, 10.0 - 18.5])
+    assert shift == pytest.approx([3.5, 0.0])
+    assert beyond(sc, excess, shift) == [0]
+    assert beyond(SimpleNamespace(disk_excess=1.5, centre_shift=3.5), excess, shift) == []
+
+
 def test_frames_round_trip():
     rng = np.random.default_rng(0)
     for x, y in rng.uniform(-20e3, 20e3, (50, 2)):

@@ -415,15 +415,20 @@ def pair_steps(log: list[dict], sc) -> tuple[int, int]:
     """(UAV pairs x steps, those closer than s at the step or on the way to the next): the
     simulator's ``separation_violated`` per pair instead of per step. Each UAV flies straight
     to the next logged position; after the last step, to where its logged state and drift
-    (the mean wind plus its logged gust) take it, except in a flown world (world.dynamics:
-    jsbsim), where the kinematic step is not where the FDM goes: there the last step is left
-    out (the row's ``violations``, the simulator's, still count it). Raises when a step's
-    least distance is not the simulator's ``min_uav_distance_to_next``."""
+    (the mean wind plus its logged gust) take it. In a flown world (world.dynamics: jsbsim)
+    the log has each pair's least distance along the FDM's ticks (``pair_distances_to_next``),
+    every step the last included. Raises when a step's least distance is not the simulator's
+    ``min_uav_distance_to_next``."""
     if not log:
         return 0, 0
     if sc.dynamics != "kinematic":
-        positions = [np.asarray(r["uavs"], float)[:, 0:2] for r in log]
-        return _pair_counts(log, positions, sc)
+        close = 0
+        for k, r in enumerate(log):
+            pairs = np.asarray(r["pair_distances_to_next"], float)
+            if abs(float(np.min(pairs)) - r["min_uav_distance_to_next"]) > 1e-9:
+                raise RuntimeError(f"step {k}: the pairs' least distance is not the simulator's")
+            close += int(np.sum(pairs < sc.min_separation - SEPARATION_TOL))
+        return len(log) * len(log[0]["pair_distances_to_next"]), close
     last = np.asarray(log[-1]["uavs"], float)
     drift = np.asarray(sc.wind, float) + np.asarray(log[-1].get("gusts", 0.0), float)
     drift = np.broadcast_to(drift, last[:, 0:2].shape)

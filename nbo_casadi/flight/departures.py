@@ -8,8 +8,8 @@ with (c, r) the UAV's committed disk at the step's start, e = ``planner.disk_exc
 model's disk is r - e), (c_hat, r_hat) the disk the protocol predicted the control reaches
 and (c', r') the disk of the state the UAV reached. The protocol keeps margins for
 excess <= e and shift <= d = ``planner.centre_shift``; :func:`beyond` names the UAVs whose
-step went past them. Positions in the protocol's axes; and :func:`tick_distance`, the flown
-world's least distance along a step.
+step went past them. Positions in the protocol's axes; and :func:`pair_tick_distances`, the
+flown world's least distances along a step.
 """
 
 from __future__ import annotations
@@ -58,12 +58,13 @@ def beyond(scenario, excess: list[float], shift: list[float]) -> list[int]:
     ]
 
 
-def tick_distance(paths: np.ndarray) -> float | None:
-    """min over UAV pairs a < b and the step's ticks of |p_a - p_b|, each UAV straight
-    between ticks: the flown world's least distance along a step. ``paths`` (N, n + 1, 2):
-    every UAV's positions at the step's ticks (:attr:`FlownUAV.path`). None for one UAV."""
-    if len(paths) < 2:
-        return None
+def pair_tick_distances(paths: np.ndarray) -> np.ndarray:
+    """min over the step's ticks of |p_a - p_b| for every UAV pair a < b (in
+    ``numpy.triu_indices`` order), each UAV straight between ticks: the flown world's least
+    distances along a step. ``paths`` (N, n + 1, 2): every UAV's positions at the step's
+    ticks (:attr:`FlownUAV.path`)."""
+    paths = np.asarray(paths, float)
     a, b = np.triu_indices(len(paths), 1)
-    r = np.asarray(paths, float)[a] - np.asarray(paths, float)[b]
-    return float(np.min(np.linalg.norm(closest_point(r[:, :-1], r[:, 1:]), axis=-1)))
+    r = paths[a] - paths[b]
+    return np.min(np.linalg.norm(closest_point(r[:, :-1], r[:, 1:]), axis=-1), axis=-1)
+
