@@ -386,7 +386,7 @@ def test_the_flown_family_flies_the_flight_scenes_band_with_the_speeds_in_order(
     assert [(u["x"], u["y"], u["heading_deg"]) for u in mapped["uavs"]] == [(1.0, 2.0, 30.0)] * 3
 
 
-def test_a_flown_stress_row_flies_jsbsim_and_counts_the_logged_intervals(monkeypatch):
+def test_a_flown_stress_row_flies_jsbsim_and_counts_the_flown_pair_steps(monkeypatch):
     from nbo_casadi.flight.fdm import missing
 
     if (why := missing()) is not None:
@@ -411,9 +411,11 @@ def test_a_flown_stress_row_flies_jsbsim_and_counts_the_logged_intervals(monkeyp
         [22 + (v - 10) * 0.4 for v in speeds], abs=5e-4
     )  # to 1e-3
     assert row["world"] == "flown" and row["error"] is None and row["steps"] == 4
-    assert row["pair_steps"] == 3  # one pair, the 3 logged intervals: the last is the FDM's
+    assert row["pair_steps"] == 4  # one pair, every step flown (the log has the FDM's ticks)
+    assert "steps_beyond_model" in row  # a flown row says how far its flight left the model
     calm = tool.run_scene((name, spec, "fixed", 4, 3, "calm", {}, "recoverable"))
     assert calm["pair_steps"] == 4  # the kinematic world's last step extrapolated
+    assert "steps_beyond_model" not in calm
 
 
 def test_a_planner_unaware_of_the_wind_keeps_the_committed_disks_drifting_with_the_air(three_uav):
