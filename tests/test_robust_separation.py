@@ -418,6 +418,36 @@ def test_a_flown_stress_row_flies_jsbsim_and_counts_the_flown_pair_steps(monkeyp
     assert "steps_beyond_model" not in calm
 
 
+@pytest.mark.parametrize("scene, policy", [("020_head_on_30", "greedy"), ("039_random_2", "nbo")])
+def test_the_measured_margins_keep_s_on_the_flown_aircraft_where_the_nominal_do_not(scene, policy):
+    """Two stress scenes flown on JSBSim (docs/reproduction.md, "The stress set flown"):
+    with the nominal margins the flown UAVs come closer than s; with the lag-aware protocol
+    and the measured departures kept (stress_separation.MEASURED) they do not, and no step
+    departs from the model by more than the margins."""
+    from nbo_casadi.flight.fdm import missing
+
+    if (why := missing()) is not None:
+        if os.environ.get("NBO_REQUIRE_JSBSIM") == "1":
+            pytest.fail(f"{why}, but NBO_REQUIRE_JSBSIM=1 says it is installed")
+        pytest.skip(why)
+    tool = load_tool("stress_separation")
+    index = int(scene[:3])
+    name, spec = tool.stress_scenes(index + 1, seed=0, max_uavs=4)[index]
+    assert name == scene
+    rows = {
+        margins: tool.run_scene(
+            (name, spec, policy, 12, 4, "flown", tool.flown_keys(margins), "recoverable")
+        )
+        for margins in ("nominal", "measured")
+    }
+    assert rows["nominal"]["violations"] > 0 and rows["nominal"]["steps_beyond_model"] > 0
+    kept = rows["measured"]
+    assert kept["recoverable"] and kept["spread"] == 1.0
+    assert kept["violations"] == 0 and kept["pair_violations"] == 0
+    assert kept["min_distance"] >= S and kept["steps_beyond_model"] == 0
+    assert kept["max_flown_shift"] <= tool.MEASURED["planner.centre_shift"]
+
+
 def test_a_planner_unaware_of_the_wind_keeps_the_committed_disks_drifting_with_the_air(three_uav):
     """three_uav with a 0.5 s bank lag in an 8, -6 m/s wind, planned as if calm: the
     protocol still works in the air mass (a kept disk drifts with the air), so every UAV
