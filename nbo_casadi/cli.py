@@ -109,6 +109,12 @@ def summary_table(metrics: dict, scenario=None) -> str:
             ("decisions that flew the backup circle", f"{metrics['backup_decisions']}"),
             ("decisions that flew a blend toward it", f"{metrics['blended_decisions']}"),
         ]
+    if "steps_beyond_model" in metrics:  # a flown world's departures from the protocol's model
+        rows += [
+            ("flight outside its disk, at most [m]", f"{metrics['max_flown_excess']:.2f}"),
+            ("reached disk off the computed one, at most [m]", f"{metrics['max_flown_shift']:.2f}"),
+            ("steps beyond planner.disk_excess / centre_shift", f"{metrics['steps_beyond_model']}"),
+        ]
     width = max(len(r[0]) for r in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
 

@@ -67,4 +67,3 @@ def pair_tick_distances(paths: np.ndarray) -> np.ndarray:
     a, b = np.triu_indices(len(paths), 1)
     r = paths[a] - paths[b]
     return np.min(np.linalg.norm(closest_point(r[:, :-1], r[:, 1:]), axis=-1), axis=-1)
-
