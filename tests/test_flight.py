@@ -344,10 +344,9 @@ def test_a_flown_run_logs_its_departures_from_the_protocols_model(jsbsim):
     m = r.metrics
     assert m["max_flown_shift"] == max(max(s["flown_shift"]) for s in steps) > 0.0
     assert m["steps_beyond_model"] == sum(bool(s["beyond_model"]) for s in steps)
-    rows = dict(line.rsplit("  ", 1) for line in solve_table(m, sc).splitlines())
-    assert rows["steps beyond planner.disk_excess / centre_shift"].strip() == str(
-        m["steps_beyond_model"]
-    )
+    lines = (line.rsplit("  ", 1) for line in solve_table(m, sc).splitlines())
+    rows = {k.strip(): v.strip() for k, v in lines}
+    assert rows["steps beyond planner.disk_excess / centre_shift"] == str(m["steps_beyond_model"])
     kinematic = run(load_scenario(os.path.join(SCENES, "two_uav_flight.yaml"), {
         "steps": 2, "world.dynamics": "kinematic"}))  # fmt: skip
     assert "flown_excess" not in kinematic.steps[0] and "max_flown_shift" not in kinematic.metrics
