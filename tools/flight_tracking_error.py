@@ -71,9 +71,9 @@ def prediction_keys(args, air: str) -> dict:
         keys["uav.bank_time_constant"] = args.bank_time_constant
     if args.speed_time_constant > 0:
         keys["uav.speed_time_constant"] = args.speed_time_constant
-    if args.disk_excess > 0:
+    if args.disk_excess > 0 or args.margins == "measured":  # the stress tool's own otherwise
         keys["planner.disk_excess"] = args.disk_excess
-    if args.centre_shift > 0:
+    if args.centre_shift > 0 or args.margins == "measured":
         keys["planner.centre_shift"] = args.centre_shift
     if air == "gusts":
         keys.update({"wind.velocity": list(args.wind), "wind.gust_std": args.gust_std})

@@ -81,6 +81,58 @@ def linear_trim(V: float, bank: float, rho: float, g: float) -> tuple[float, flo
     return alpha, -(CM0 + CM_A * alpha) / CM_DE
 
 
+# Beard and McLain (3.13): the inertia terms of the roll and yaw rate equations
+_GAMMA = JX * JZ - JXZ**2
+_G1 = JXZ * (JX - JY + JZ) / _GAMMA
+_G2 = (JZ * (JZ - JY) + JXZ**2) / _GAMMA
+_G3, _G4, _G8 = JZ / _GAMMA, JXZ / _GAMMA, JX / _GAMMA
+_G7 = ((JX - JY) * JX + JXZ**2) / _GAMMA
+
+
+def turn_surfaces(V: float, bank: float, rho: float, g: float) -> tuple[float, float]:
+    """(aileron, rudder) [rad] of the steady coordinated level turn at airspeed V and bank
+    (the FDM's sense, > 0 right), beta = 0: with the turn rate w = g tan(bank) / V, the
+    level turn's pitch th = alpha cos(bank) (:func:`linear_trim`'s alpha) and the body
+    rates p = -w sin(th), q = w sin(bank) cos(th), r = w cos(bank) cos(th), the roll and
+    yaw rate equations (Beard and McLain 3.13, 4.14-4.15) at rest,
+
+        G1 p q - G2 q r + Qb (C_pp b p / 2V + C_pr b r / 2V + C_pda da + C_pdr dr) = 0
+        G7 p q - G1 q r + Qb (C_rp b p / 2V + C_rr b r / 2V + C_rda da + C_rdr dr) = 0,
+
+    Qb = 1/2 rho V^2 S b, C_p* = G3 C_l* + G4 C_n*, C_r* = G4 C_l* + G8 C_n*, solved for
+    (da, dr)."""
+    alpha, _ = linear_trim(V, bank, rho, g)
+    th = alpha * math.cos(bank)
+    w = g * math.tan(bank) / V
+    p, q, r = (
+        -w * math.sin(th),
+        w * math.sin(bank) * math.cos(th),
+        w * math.cos(bank) * math.cos(th),
+    )
+    qb, half = 0.5 * rho * V * V * S * B, B / (2.0 * V)
+
+    def roll(cl, cn):
+        return _G3 * cl + _G4 * cn
+
+    def yaw(cl, cn):
+        return _G4 * cl + _G8 * cn
+
+    a = np.array(
+        [
+            [qb * roll(CLL_DA, CN_DA), qb * roll(CLL_DR, CN_DR)],
+            [qb * yaw(CLL_DA, CN_DA), qb * yaw(CLL_DR, CN_DR)],
+        ]
+    )
+    rest = np.array(
+        [
+            _G1 * p * q - _G2 * q * r + qb * half * (roll(CLL_P, CN_P) * p + roll(CLL_R, CN_R) * r),
+            _G7 * p * q - _G1 * q * r + qb * half * (yaw(CLL_P, CN_P) * p + yaw(CLL_R, CN_R) * r),
+        ]
+    )
+    da, dr = np.linalg.solve(a, -rest)
+    return float(da), float(dr)
+
+
 def thrust(dt: float, V: float, rho: float) -> float:
     """F_p [N] (4.18)."""
     return 0.5 * rho * S_PROP * C_PROP * ((K_MOTOR * dt) ** 2 - V * V)

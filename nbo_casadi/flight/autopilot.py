@@ -14,7 +14,7 @@ Transfer-function coefficients of the Aerosonde at the design airspeed V* and de
 The loops and their gains (section 6.3, with e_max the error that saturates the surface,
 zeta the damping, omega the natural frequency)::
 
-    roll     da = kp_phi (phi_c - phi) + ki_phi int(phi_c - phi) - kd_phi p          (6.6)
+    roll     da = da* + kp_phi (phi_c - phi) + ki_phi int(phi_c - phi) - kd_phi p    (6.6)
              kp_phi = da_max / e_phi_max,  omega_phi = sqrt(|a_phi2| da_max / e_phi_max)
              kd_phi = (2 zeta_phi omega_phi - a_phi1) / a_phi2
     pitch    de = de* + kp_th (th_c - th) - kd_th (q - q_turn)                        (6.22)
@@ -25,11 +25,17 @@ zeta the damping, omega the natural frequency)::
              ki_h = omega_h^2 / (K_th V*); kd_h (climb-rate damping) tuned on the FDM
     airspeed dt = dt* + kp_V (V_c - V) + ki_V int(V_c - V)                           (6.31)
              kp_V = (2 zeta_V omega_V - a_V1) / a_V2,  ki_V = omega_V^2 / a_V2
-    sideslip dr = -kp_beta beta - ki_beta int(beta)                                  (6.14)
+    sideslip dr = dr* - kp_beta beta - ki_beta int(beta)                             (6.14)
 
 (*: feed-forward: the throttle of :func:`nbo_casadi.flight.aerosonde.trim` at the commanded
 speed and bank; alpha* and de* of :func:`nbo_casadi.flight.aerosonde.linear_trim` at the
 flown airspeed and bank, every tick, and th* = alpha* cos(phi), the pitch of a level turn;
+da* and dr*, k_ff times the surfaces that hold the steady coordinated turn at the flown
+airspeed and bank (:func:`nbo_casadi.flight.aerosonde.turn_surfaces`), every tick, so the
+roll integrator holds only what they leave (without them it carried the turn's aileron, and
+kept the opposite turn's across a reversal, since it runs near the command only); k_ff =
+0.5 tuned on the FDM: the whole trim, fed back through the flown bank, softens the roll
+loop, which was designed without the turn's moments, to a 2.6 deg overshoot at 22 m/s;
 q_turn = (g / V) tan(phi)
 sin(phi) cos(th), the body pitch rate of a level turn at the flown bank, which the damper
 must not fight.) The sideslip loop closes
@@ -65,6 +71,7 @@ class Design:
     zeta_v: float = 1.0
     kp_beta: float = 2.0  # rad of rudder per rad of sideslip
     ki_beta: float = 1.0  # 1/s
+    turn_ff: float = 0.5  # the weight of the steady turn's aileron and rudder feed-forward
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,7 @@ class Gains:
     ki_v: float
     kp_beta: float
     ki_beta: float
+    turn_ff: float
 
 
 def design(d: Design = Design()) -> Gains:
@@ -120,7 +128,7 @@ def design(d: Design = Design()) -> Gains:
     kp_v = (2 * d.zeta_v * d.omega_v - a_v1) / a_v2
     ki_v = d.omega_v**2 / a_v2
     return Gains(kp_phi, d.ki_phi, kd_phi, kp_th, kd_th, kp_h, ki_h, d.kd_h, kp_v, ki_v, d.kp_beta,
-                 d.ki_beta)  # fmt: skip
+                 d.ki_beta, d.turn_ff)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -178,15 +186,17 @@ class Autopilot:
     def tick(self, m: Measured, dt: float) -> Surfaces:
         """One tick of every loop (module docstring) from the measurement ``m``."""
         k = self.k
+        bank = _clip(m.bank, math.radians(60.0))
+        speed = max(m.airspeed, 1.0)
+        da_ff, dr_ff = (k.turn_ff * x for x in ac.turn_surfaces(speed, bank, self.rho, self.g))
         e_phi = self.bank_cmd - m.bank
-        da = k.kp_phi * e_phi + k.ki_phi * self.i_phi - k.kd_phi * m.roll_rate
+        da = da_ff + k.kp_phi * e_phi + k.ki_phi * self.i_phi - k.kd_phi * m.roll_rate
         if abs(e_phi) < math.radians(5.0):  # integrate near the command only (anti-windup)
             self.i_phi = _clip(self.i_phi + e_phi * dt, ac.SURFACE_MAX / max(k.ki_phi, 1e-9))
 
         e_h = self.altitude - m.altitude
         # the level turn's alpha and elevator at the flown airspeed and bank, every tick
-        bank = _clip(m.bank, math.radians(60.0))
-        alpha_ff, de_ff = ac.linear_trim(max(m.airspeed, 1.0), bank, self.rho, self.g)
+        alpha_ff, de_ff = ac.linear_trim(speed, bank, self.rho, self.g)
         theta_c = (
             alpha_ff * math.cos(bank) + k.kp_h * e_h + k.ki_h * self.i_h - k.kd_h * m.climb_rate
         )
@@ -202,7 +212,7 @@ class Autopilot:
         if 0.0 < dthr < 1.0 and abs(e_v) < 1.0:
             self.i_v = _clip(self.i_v + e_v * dt, 0.5 / max(k.ki_v, 1e-9))
 
-        dr = -k.kp_beta * m.sideslip - k.ki_beta * self.i_beta
+        dr = dr_ff - k.kp_beta * m.sideslip - k.ki_beta * self.i_beta
         if abs(dr) < ac.SURFACE_MAX:
             self.i_beta = _clip(self.i_beta + m.sideslip * dt, ac.SURFACE_MAX / k.ki_beta)
         return Surfaces(
