@@ -418,7 +418,7 @@ def test_a_flown_stress_row_flies_jsbsim_and_counts_the_flown_pair_steps(monkeyp
     assert "steps_beyond_model" not in calm
 
 
-@pytest.mark.parametrize("scene, policy", [("020_head_on_30", "greedy"), ("039_random_2", "nbo")])
+@pytest.mark.parametrize("scene, policy", [("044_head_on_30", "greedy"), ("039_random_2", "nbo")])
 def test_the_measured_margins_keep_s_on_the_flown_aircraft_where_the_nominal_do_not(scene, policy):
     """Two stress scenes flown on JSBSim (docs/reproduction.md, "The stress set flown"):
     with the nominal margins the flown UAVs come closer than s; with the lag-aware protocol
