@@ -197,6 +197,37 @@ def test_autopilot_bank_step(jsbsim):
         assert abs(math.degrees(m.sideslip)) < 3.0
 
 
+@pytest.mark.parametrize("V", [22.0, 30.0])
+def test_the_turn_feed_forward_is_the_aileron_the_fdm_needs(jsbsim, V):
+    """aerosonde.turn_surfaces against the FDM: an autopilot without the feed-forward
+    (turn_ff = 0) holding a 45 deg turn for 30 s settles its roll integrator at the aileron
+    the steady turn needs, ki int(e) = da*, within 5 % (0.072 rad at 22 m/s, 0.040 at 30)."""
+    from nbo_casadi.flight.autopilot import Design, design
+    from nbo_casadi.flight.fdm import FlownUAV
+
+    u = FlownUAV([0.0, 0.0, V, 0.0], 100.0, gains=design(Design(turn_ff=0.0)))
+    for _ in range(30):
+        u.fly((0.0, math.radians(-45.0)), 1.0, 22.0, 30.0)  # the FDM's +45 deg: right
+    a = u.autopilot
+    da, _ = ac.turn_surfaces(V, math.radians(45.0), a.rho, a.g)
+    assert a.k.ki_phi * a.i_phi == pytest.approx(da, rel=0.05)
+
+
+@pytest.mark.parametrize("V", [22.0, 25.0])
+def test_a_reversal_after_a_long_turn_holds_the_new_bank(jsbsim, V):
+    """After 12 s at 45 deg one way, the reversal to 45 deg the other way is within 1.5 deg
+    of the command from 1 s on at the low speeds (without the turn feed-forward the roll
+    integrator kept the old turn's aileron: 3.5 deg off at 22 m/s)."""
+    u = _uav(V)
+    for _ in range(12):
+        u.fly((0.0, math.radians(-45.0)), 1.0, 22.0, 30.0)
+    u.autopilot.command(math.radians(-45.0), V)  # the FDM's sense: the scenario's +45
+    for n in range(600):
+        u.tick()
+        if n >= 100:
+            assert math.degrees(u.measured().bank) == pytest.approx(-45.0, abs=1.5)
+
+
 @pytest.mark.parametrize("v0, v1", [(25.0, 29.0), (29.0, 22.0), (22.0, 30.0)])
 def test_autopilot_speed_step(jsbsim, v0, v1):
     """Airspeed steps wings level: within 0.5 m/s of the command from 1.5 s on (8 s), the
