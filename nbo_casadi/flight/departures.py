@@ -1,5 +1,5 @@
 """How far a flown step departs from the separation protocol's model (docs/model.md, 11 and
-16), per UAV:
+16), per UAV::
 
     excess  = max over the step's FDM ticks t of |x(t) - c| - (r - e)
     shift   = |c' - c_hat| + max(0, r' - r_hat)      (a UAV that flew a control; 0 for a backup)
@@ -59,10 +59,10 @@ def beyond(scenario, excess: list[float], shift: list[float]) -> list[int]:
 
 
 def pair_tick_distances(paths: np.ndarray) -> np.ndarray:
-    """min over the step's ticks of |p_a - p_b| for every UAV pair a < b (in
+    """min over the step's ticks of ``|p_a - p_b|`` for every UAV pair a < b (in
     ``numpy.triu_indices`` order), each UAV straight between ticks: the flown world's least
     distances along a step. ``paths`` (N, n + 1, 2): every UAV's positions at the step's
-    ticks (:attr:`FlownUAV.path`)."""
+    ticks (``FlownUAV.path``)."""
     paths = np.asarray(paths, float)
     a, b = np.triu_indices(len(paths), 1)
     r = paths[a] - paths[b]

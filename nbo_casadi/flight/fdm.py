@@ -150,7 +150,7 @@ class FlownUAV:
 
     def fly(self, control, T: float, v_min: float, v_max: float, drift=None) -> np.ndarray:
         """One guidance step (module docstring): the next (x, y, V, theta); the step's
-        positions at every tick, from its start, in :attr:`path` (T / dt + 1, 2)."""
+        positions at every tick, from its start, in ``path`` (T / dt + 1, 2)."""
         f_cmd, phi = float(control[0]), float(control[1])
         self.set_wind((0.0, 0.0) if drift is None else drift)
         ticks = int(round(T / self.dt))
