@@ -58,6 +58,7 @@ from __future__ import annotations
 import functools
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import product
 
@@ -403,24 +404,81 @@ class NBOProblem:
         """The parameter vector p for one solve (layout in :attr:`p_groups`): the inputs'
         part (packed once per inputs object, the searches pack many comms on one) and the
         comm part."""
-        if self._inputs_packed is None or self._inputs_packed[0] is not inputs:
-            packed = self._pack_inputs(inputs)
-            fixed = self._fixed_lengths(packed) if "fixed_links" in self.p_groups else None
-            self._inputs_packed = (inputs, packed, fixed)
-        p = self._inputs_packed[1].copy()
+        packed, fixed = self._packed_inputs(inputs)
+        p = packed.copy()
         s = self.structure
         values = {
-            "comm_w": comm.weights.transpose(0, 2, 1).reshape(s.horizon, -1).T,  # g + N lag
+            # w_k[g, lag] at k N (L + 1) + lag N + g (comm_weight_index)
+            "comm_w": comm.weights.transpose(0, 2, 1).reshape(s.horizon, -1).T,
             "link_use": comm.link_use.T,
             "no_path": comm.no_path,
         }
         if "fixed_links" in self.p_groups:
             n = _fixed_pairs(s.n_uavs, s.n_planned)[2]
-            values["fixed_links"] = np.sum(comm.link_use[:, n] * self._inputs_packed[2], axis=1)
+            values["fixed_links"] = np.sum(comm.link_use[:, n] * fixed, axis=1)
         for name, value in values.items():
             a, b = self.p_groups[name]
             p[a:b] = np.ravel(value, order="F")
         return p
+
+    def _packed_inputs(self, inputs: PlanInputs) -> tuple[np.ndarray, np.ndarray | None]:
+        """p's inputs part and the fixed links' lengths of ``inputs`` (packed once per inputs
+        object)."""
+        if self._inputs_packed is None or self._inputs_packed[0] is not inputs:
+            packed = self._pack_inputs(inputs)
+            fixed = self._fixed_lengths(packed) if "fixed_links" in self.p_groups else None
+            self._inputs_packed = (inputs, packed, fixed)
+        return self._inputs_packed[1], self._inputs_packed[2]
+
+    def comm_weight_index(self, k: int, g: int, lag: int) -> int:
+        """Where w_k[g, lag] (a message from UAV g's observation ``lag`` steps old at plan step
+        k) sits in p's ``comm_w`` group, as :meth:`pack_params` writes it."""
+        s = self.structure
+        return (k * (s.history + 1) + lag) * s.n_uavs + g
+
+    def message_comm_costs(
+        self,
+        inputs: PlanInputs,
+        positions: np.ndarray,
+        k: int,
+        paths: Sequence[list[int] | None],
+    ) -> np.ndarray:
+        """(len(paths),) :meth:`comm_costs`' term of plan step k when that step's one
+        decision is a message over each relay path (a node path from the agent; None: no
+        path), at the planned ``positions`` (:meth:`positions`): beta alpha (D_k + no_path_k
+        no_path_cost), D_k summed in :meth:`comm_costs`' order, so the numbers are those of
+        encoding each message and packing p (:func:`encode_comm`, :meth:`pack_params`)."""
+        s, sc = self.structure, self.scenario
+        packed, fixed = self._packed_inputs(inputs)
+        beta = packed[slice(*self.p_groups["beta"])][0]
+        index = pair_index(s.n_uavs)
+        links = [
+            [] if path is None else sorted((index[link], link) for link in path_links(path))
+            for path in paths
+        ]
+        lengths = np.zeros(len(paths))
+        if fixed is not None:  # the links between two other UAVs, as pack_params sums them
+            n = _fixed_pairs(s.n_uavs, s.n_planned)[2]
+            use = np.zeros((len(paths), len(n)))
+            for row, used in enumerate(links):
+                use[row, np.searchsorted(n, [i for i, (a, _) in used if a >= s.n_planned])] = 1.0
+            lengths = np.sum(use * fixed[k], axis=1)
+        pairs = _comm_pairs(s.n_uavs, s.n_planned if fixed is not None else s.n_uavs)
+        length_of = {}
+        if pairs is not None:
+            n, a, b = pairs
+            d = positions[k, a] - positions[k, b]
+            d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+            length_of = dict(zip(n.tolist(), link_length(d2).tolist(), strict=True))
+        out = np.zeros(len(paths))
+        for row, used in enumerate(links):
+            length = lengths[row]
+            for i, _ in used:  # the used links in pair order, as comm_costs adds them
+                if i in length_of:
+                    length += length_of[i]
+            no_path = 1.0 if paths[row] is None else 0.0
+            out[row] = beta * sc.alpha * (length + no_path * sc.no_path_cost)
+        return out
 
     def _fixed_lengths(self, p: np.ndarray) -> np.ndarray:
         """(H, pairs) the shared-plan frame's :func:`link_length` of every link between two

@@ -497,13 +497,7 @@ class SequenceScorer:
         #: then (g, lag) for every other UAV g and lag whose observation exists
         self.options = [comm_options(agent, N, L, step, k) for k in range(H)]
         paths = plan_paths(positions, sc.comm_range, agent)
-        # the parameter change each single decision makes, through the one encoding
-        # (encode_comm + pack_params are linear in the comm parameters, so they add up);
-        # column offset[k] + o of ``delta`` is option o of step k. Step k's decision sets
-        # only step k's entries of p (``step_of``: the plan step of each comm entry, -1
-        # elsewhere), so option o of every step is encoded at once and split by step.
         self.offset = np.cumsum([0] + [len(opts) for opts in self.options[:-1]])
-        n_options = sum(len(opts) for opts in self.options)
         #: the shared-plan split (class docstring): delta over the message arguments m,
         #: comm costs apart
         scoring = problem.message_scoring
@@ -514,36 +508,60 @@ class SequenceScorer:
             # longer than scoring a chunk of candidates with it
             self.fixed = (ca.DM(self.x), ca.DM(self.base))
             self.base_messages = self._messages(self.base)
-            step_of = scoring.steps  # the plan step of each entry of m
-        else:  # the plan step of each comm entry of p, -1 elsewhere
-            steps = np.arange(1.0, H + 1.0)
-            marker = CommParams(
-                np.broadcast_to(steps[:, None, None], (H, N, L + 1)),
-                np.broadcast_to(steps[:, None], (H, st.n_pairs)),
-                steps,
-            )
-            step_of = problem.pack_params(inputs, marker) - self.base - 1.0
-        self.delta = np.zeros((len(step_of), n_options))
-        self.comm_cost = np.zeros(n_options)
-        for o in range(1, max(len(opts) for opts in self.options)):
-            at_o = tuple(opts[o] if o < len(opts) else None for opts in self.options)
-            comm = encode_comm(st, agent, at_o, positions, sc.comm_range, paths)
-            p_o = problem.pack_params(inputs, comm)
-            if self.split:  # m and c_k of option o at every step k at once
-                delta = self._messages(p_o) - self.base_messages
-                step_comm = problem.comm_costs(self.x, p_o, positions)
-            else:
-                delta = p_o - self.base
-            for k, opts in enumerate(self.options):
-                if o < len(opts):
-                    self.delta[:, self.offset[k] + o] = np.where(step_of == k, delta, 0.0)
-                    if self.split:
-                        self.comm_cost[self.offset[k] + o] = step_comm[k]
+            self._encode_messages(inputs, positions, paths)
+        else:
+            self._encode_params(inputs, agent, positions, paths)
         self.n_evaluated = 0
         self.seen: dict[tuple[int, ...], float] = {}
         #: the shared-plan frame's anchor (class docstring): its indices, its belief, its
         #: covariances (10 x M) after stages 0..H-2 and its S_k for k = 1..H-1
         self.anchor: tuple | None = None
+
+    def _encode_params(self, inputs: PlanInputs, agent: int, positions, paths) -> None:
+        """``delta``: the parameter change each single decision makes, through the one
+        encoding (encode_comm + pack_params are linear in the comm parameters, so they add
+        up); column offset[k] + o is option o of step k. Step k's decision sets only step
+        k's entries of p (``step_of``: the plan step of each comm entry, -1 elsewhere), so
+        option o of every step is encoded at once and split by step."""
+        problem, st, sc = self.problem, self.problem.structure, self.problem.scenario
+        H, N, L = st.horizon, st.n_uavs, st.history
+        steps = np.arange(1.0, H + 1.0)
+        marker = CommParams(
+            np.broadcast_to(steps[:, None, None], (H, N, L + 1)),
+            np.broadcast_to(steps[:, None], (H, st.n_pairs)),
+            steps,
+        )
+        step_of = problem.pack_params(inputs, marker) - self.base - 1.0
+        self.delta = np.zeros((len(step_of), sum(len(opts) for opts in self.options)))
+        for o in range(1, max(len(opts) for opts in self.options)):
+            at_o = tuple(opts[o] if o < len(opts) else None for opts in self.options)
+            comm = encode_comm(st, agent, at_o, positions, sc.comm_range, paths)
+            delta = problem.pack_params(inputs, comm) - self.base
+            for k, opts in enumerate(self.options):
+                if o < len(opts):
+                    self.delta[:, self.offset[k] + o] = np.where(step_of == k, delta, 0.0)
+
+    def _encode_messages(self, inputs: PlanInputs, positions, paths) -> None:
+        """The shared-plan split's ``delta`` (the change of m, a column of dm/dcomm_w on
+        step k's entries of m; none without a path) and ``comm_cost`` of each single
+        decision (column offset[k] + o: option o of step k), at the fixed trajectory's
+        relay paths: the numbers encoding each option and packing p give."""
+        problem = self.problem
+        step_of = problem.message_scoring.steps  # the plan step of each entry of m
+        n_options = sum(len(opts) for opts in self.options)
+        self.delta = np.zeros((len(step_of), n_options))
+        self.comm_cost = np.zeros(n_options)
+        for k, opts in enumerate(self.options):
+            senders = list(dict.fromkeys(g for g, _ in opts[1:]))  # opts[0] is silence
+            path = {g: paths[k].get(g) for g in senders}
+            cost = problem.message_comm_costs(inputs, positions, k, [path[g] for g in senders])
+            cost_of = dict(zip(senders, cost, strict=True))
+            rows = step_of == k
+            for o, (g, lag) in enumerate(opts[1:], start=1):
+                self.comm_cost[self.offset[k] + o] = cost_of[g]
+                if path[g] is not None:
+                    column = self.message_jacobian[:, problem.comm_weight_index(k, g, lag)]
+                    self.delta[rows, self.offset[k] + o] = column[rows]
 
     def _messages(self, p: np.ndarray) -> np.ndarray:
         """The message arguments m of parameters p at the fixed trajectory (linear in
@@ -564,8 +582,8 @@ class SequenceScorer:
         if todo and self.split:
             self.n_evaluated += len(todo)
             by_step: dict[int, list] = {}  # by the first plan step where each leaves the anchor
-            for i in todo:
-                by_step.setdefault(self._first_change(i), []).append(i)
+            for i, k in zip(todo, self._first_changes(todo), strict=True):
+                by_step.setdefault(k, []).append(i)
             for k, group in by_step.items():
                 columns = np.asarray(group, int).T + self.offset[:, None]  # (H, n)
                 belief = self._beliefs(k, self._message_columns(columns))
@@ -595,12 +613,13 @@ class SequenceScorer:
         )
         return belief - suffix[k - 1] + tail
 
-    def _first_change(self, indices: tuple[int, ...]) -> int:
-        """The first plan step where ``indices`` differs from the anchor (0 without one)."""
+    def _first_changes(self, batch: list[tuple[int, ...]]) -> list[int]:
+        """The first plan step where each sequence differs from the anchor (0 where it does
+        not, and without an anchor)."""
         if self.anchor is None:
-            return 0
-        pairs = enumerate(zip(indices, self.anchor[0], strict=True))
-        return next((k for k, (a, b) in pairs if a != b), 0)
+            return [0] * len(batch)
+        differs = np.asarray(batch, int) != np.asarray(self.anchor[0], int)
+        return np.where(differs.any(axis=1), differs.argmax(axis=1), 0).tolist()
 
     def set_anchor(self, indices: Sequence[int]) -> None:
         """Score the sequences that follow from ``indices``' recursion where they share it

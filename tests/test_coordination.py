@@ -494,7 +494,7 @@ def test_the_shared_scorer_from_an_anchor_is_the_whole_recursion(three_uav, dela
     whole, scored = (SequenceScorer(problem, inputs, 0, view.step, x) for _ in range(2))
     scored.set_anchor(anchor)
     batch = scored.neighbours(anchor)
-    steps = {scored._first_change(b) for b in batch}
+    steps = set(scored._first_changes(batch))
     assert steps == set(range(sc.horizon))  # every step's suffix is exercised
     got, want = scored.evaluate(batch), whole.evaluate(batch)
     np.testing.assert_allclose(got, want, rtol=1e-12)
@@ -531,6 +531,44 @@ def test_the_numpy_comm_costs_are_the_nlps_comm_term(three_uav, shared):
         want = np.asarray(problem.cost_terms(x, p)[1]).ravel()
         assert np.array_equal(problem.comm_costs(x, p), want)
     assert relayed > 0  # some message goes over two links
+
+
+@pytest.mark.parametrize("far", [1000.0, 3000.0])  # UAV 2 through UAV 1; out of range
+def test_the_shared_scorer_encodes_each_decision_as_packing_it_does(three_uav, far):
+    """The shared-plan scorer's single decisions (a column of dm/dcomm_w on the step's
+    entries of m, NBOProblem.message_comm_costs) are, to the bit, what encoding each
+    decision alone, packing p and reading m and the comm term from p give."""
+    from nbo_casadi.nbo import plan_paths
+    from nbo_casadi.search import SequenceScorer
+
+    uavs = [  # comm range 1500 m
+        {"x": -1000.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
+        {"x": 0.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
+        {"x": far, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
+    ]
+    sc = _shared(replace(three_uav, uavs=uavs, **{"planner.beta": 30.0}))
+    problem, view, inputs = _agent0_at_step1(sc, shared=True)
+    st = problem.structure
+    rng = np.random.default_rng(12)
+    x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (1, st.horizon, 2)))
+    scorer = SequenceScorer(problem, inputs, 0, view.step, x)
+    positions = problem.positions(x, scorer.base)
+    paths = plan_paths(positions, sc.comm_range, 0)
+    step_of = problem.message_scoring.steps
+    relayed = lost = sent = 0
+    for k, opts in enumerate(scorer.options):
+        for o, decision in enumerate(opts):
+            alone = tuple(decision if j == k else None for j in range(st.horizon))
+            comm = encode_comm(st, 0, alone, positions, sc.comm_range, paths)
+            p = problem.pack_params(inputs, comm)
+            m = scorer.message_jacobian @ p[slice(*problem.p_groups["comm_w"])]
+            column = scorer.offset[k] + o
+            assert np.array_equal(scorer.delta[:, column], np.where(step_of == k, m, 0.0))
+            assert scorer.comm_cost[column] == problem.comm_costs(x, p, positions)[k]
+            relayed += int(np.sum(comm.link_use) > 1)
+            lost += int(comm.no_path[k])
+            sent += int(np.any(scorer.delta[:, column] != 0.0))
+    assert sent > 0 and (relayed > 0) == (far < 1500) and (lost > 0) == (far > 1500)
 
 
 def test_the_size_cap_counts_one_planned_uav_for_shared_plans(two_uav):
