@@ -23,7 +23,8 @@ import numpy as np
 
 import nbo_casadi as nbo
 from nbo_casadi import inspection
-from nbo_casadi.nbo import CommParams, ProblemStructure, build_problem
+from nbo_casadi.comm import CommParams
+from nbo_casadi.nbo import ProblemStructure, build_problem
 from nbo_casadi.policies import view_inputs
 
 ROOT = Path(__file__).resolve().parents[1]

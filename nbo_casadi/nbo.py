@@ -60,15 +60,15 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from itertools import product
 
 import casadi as ca
 import numpy as np
 
+from .comm import CommParams
 from .compile import LazySolver, SolverVariant, compile_enabled
 from .cost_to_go import travel_ectg, travel_inverse_sum
 from .kinematics import CONTROL_SIZE, STATE_SIZE, uav_step, uav_step_clipped
-from .network import pair_index, path_links, relay_paths
+from .network import pair_index, path_links
 from .scenario import KEYS, LIFTED_FROM_SENSOR_PAIRS, Scenario
 from .sensor import (
     clutter_in_gate,
@@ -104,11 +104,6 @@ WARM_START_OPTIONS = {
     "ipopt.warm_start_slack_bound_frac": 1e-6,
     "ipopt.warm_start_mult_bound_push": 1e-6,
 }
-
-# A comm decision per plan step: None (send nothing) or (g, lag): send to g the observation
-# generated lag steps before that plan step. A comm sequence is a tuple of H of them.
-CommDecision = tuple[int, int] | None
-CommSequence = tuple[CommDecision, ...]
 
 
 @dataclass(frozen=True)
@@ -203,24 +198,6 @@ class PlanInputs:
     # the shared-plan frame (ProblemStructure.shared_plans): the unplanned UAVs' planned
     # states at nodes 1..H, (N - n_planned, H, 4), in the frame's order (UAV n_planned first)
     other_plans: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class CommParams:
-    """A comm sequence encoded as NLP parameters (see module docstring)."""
-
-    weights: np.ndarray  # (H, N, L+1)
-    link_use: np.ndarray  # (H, n_pairs)
-    no_path: np.ndarray  # (H,)
-
-    @staticmethod
-    def none(structure: ProblemStructure) -> CommParams:
-        s = structure
-        return CommParams(
-            np.zeros((s.horizon, s.n_uavs, s.history + 1)),
-            np.zeros((s.horizon, s.n_pairs)),
-            np.zeros(s.horizon),
-        )
 
 
 @dataclass(frozen=True)
@@ -1315,59 +1292,3 @@ def _model_only(scenario: Scenario, messages: bool = True) -> Scenario:
         loss_probability=0.5 if messages and scenario.booked_share < 1.0 else 0.0,
         **air,
     )
-
-
-# ----- comm sequences ------------------------------------------------------------------------
-def comm_options(agent: int, n_uavs: int, history: int, step: int, k: int) -> list[CommDecision]:
-    """Agent's options at plan step k of a plan made at ``step``: none, or (g, lag) for every
-    other UAV g and lag 0..L whose observation exists (step + k - lag >= 0)."""
-    return [None] + [
-        (g, lag)
-        for g in range(n_uavs)
-        if g != agent
-        for lag in range(history + 1)
-        if step + k - lag >= 0
-    ]
-
-
-def comm_sequences(agent: int, structure: ProblemStructure, step: int) -> list[CommSequence]:
-    """Every comm sequence over the horizon: (1 + (N-1)(L+1))^H of them (fewer at the start)."""
-    s = structure
-    return list(
-        product(*[comm_options(agent, s.n_uavs, s.history, step, k) for k in range(s.horizon)])
-    )
-
-
-def plan_paths(positions: np.ndarray, comm_range: float, agent: int) -> list[dict[int, list[int]]]:
-    """Relay paths from ``agent`` to every reachable UAV at plan nodes 0..H-1 (where the
-    messages of plan steps 0..H-1 travel), from positions (H+1, N, 2): one Dijkstra a node."""
-    return [relay_paths(positions[k], comm_range, agent) for k in range(len(positions) - 1)]
-
-
-def encode_comm(
-    structure: ProblemStructure,
-    agent: int,
-    sequence: CommSequence,
-    positions: np.ndarray,
-    comm_range: float,
-    paths: list[dict[int, list[int]]] | None = None,
-) -> CommParams:
-    """Parameters for ``sequence``, relay paths fixed by Dijkstra at ``positions`` (H+1, N, 2)
-    (or given as :func:`plan_paths` of them, to encode many sequences at one set of positions).
-
-    A message with no path at its step books no benefit and costs ``no_path_cost``."""
-    cp = CommParams.none(structure)
-    pairs = pair_index(structure.n_uavs)
-    for k, decision in enumerate(sequence):
-        if decision is None:
-            continue
-        g, lag = decision
-        reachable = paths[k] if paths is not None else relay_paths(positions[k], comm_range, agent)
-        path = reachable.get(g)
-        if path is None:
-            cp.no_path[k] = 1.0
-            continue
-        cp.weights[k, g, lag] = 1.0
-        for link in path_links(path):
-            cp.link_use[k, pairs[link]] = 1.0
-    return cp

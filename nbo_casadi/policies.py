@@ -39,8 +39,9 @@ from dataclasses import replace as dc_replace
 import numpy as np
 
 from .backup import backup_bank, propose
+from .comm import CommParams, CommSequence
 from .kinematics import STATE_SIZE, level_flight, uav_step_clipped
-from .nbo import CommParams, CommSequence, NBOProblem, PlanInputs, ProblemStructure, build_problem
+from .nbo import NBOProblem, PlanInputs, ProblemStructure, build_problem
 from .scenario import POLICIES, Scenario
 from .search import SEARCHES, Plan, solve_sequences
 

@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from .backup import backup_bank
+from .comm import CommParams, CommSequence, comm_options, comm_sequences, encode_comm, plan_paths
 from .compile import (
     POLL_SECONDS,
     CompileInfo,
@@ -41,18 +42,7 @@ from .compile import (
     load_functions,
     poll_background,
 )
-from .nbo import (
-    CommParams,
-    CommSequence,
-    CostTerms,
-    NBOProblem,
-    PlanInputs,
-    build_problem,
-    comm_options,
-    comm_sequences,
-    encode_comm,
-    plan_paths,
-)
+from .nbo import CostTerms, NBOProblem, PlanInputs, build_problem
 
 
 @dataclass

@@ -23,7 +23,8 @@ import pytest
 
 from nbo_casadi import compile as cc
 from nbo_casadi import nbo
-from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure
+from nbo_casadi.comm import CommParams
+from nbo_casadi.nbo import PlanInputs, ProblemStructure
 from nbo_casadi.scenario import replace
 from nbo_casadi.simulation import prior_covariance
 

@@ -8,14 +8,9 @@ import numpy as np
 import pytest
 
 from nbo_casadi import nbo
+from nbo_casadi.comm import CommParams, encode_comm
 from nbo_casadi.kinematics import uav_step_clipped
-from nbo_casadi.nbo import (
-    CommParams,
-    PlanInputs,
-    ProblemStructure,
-    build_problem,
-    encode_comm,
-)
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.policies import AgentView, BroadcastPlan, Planner, shifted_plans
 from nbo_casadi.results import without_timings
 from nbo_casadi.scenario import ScenarioError, load_scenario, replace
@@ -507,7 +502,7 @@ def test_the_shared_scorer_from_an_anchor_is_the_whole_recursion(three_uav, dela
 def test_the_numpy_comm_costs_are_the_nlps_comm_term(three_uav, shared):
     """NBOProblem.comm_costs (the scorer's comm cost per decision) is cost_terms' comm
     output to the bit, relays through other UAVs and messages without a path included."""
-    from nbo_casadi.nbo import comm_sequences, plan_paths
+    from nbo_casadi.comm import comm_sequences, plan_paths
 
     uavs = [  # 0 reaches 2 only through 1 (comm range 1500 m)
         {"x": -1000.0, "y": -300.0, "speed": 20.0, "heading_deg": 90.0},
@@ -538,7 +533,7 @@ def test_the_shared_scorer_encodes_each_decision_as_packing_it_does(three_uav, f
     """The shared-plan scorer's single decisions (a column of dm/dcomm_w on the step's
     entries of m, NBOProblem.message_comm_costs) are, to the bit, what encoding each
     decision alone, packing p and reading m and the comm term from p give."""
-    from nbo_casadi.nbo import plan_paths
+    from nbo_casadi.comm import plan_paths
     from nbo_casadi.search import SequenceScorer
 
     uavs = [  # comm range 1500 m

@@ -4,6 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from nbo_casadi.comm import CommParams
 from nbo_casadi.cost_to_go import (
     DISTANCE_EPS,
     SOFTMIN_POWER,
@@ -12,7 +13,7 @@ from nbo_casadi.cost_to_go import (
     travel_inverse_sum,
     travel_steps,
 )
-from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import exhaustive_search
 from nbo_casadi.targets import cv_model

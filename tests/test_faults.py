@@ -134,7 +134,8 @@ COMPILE = textwrap.dedent(
     import json, sys
     import numpy as np
     from nbo_casadi import compile as cc, nbo
-    from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure
+    from nbo_casadi.comm import CommParams
+    from nbo_casadi.nbo import PlanInputs, ProblemStructure
     from nbo_casadi.scenario import load_scenario, parse_scenario
     from nbo_casadi.simulation import prior_covariance
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from nbo_casadi import reference
-from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem, comm_sequences
+from nbo_casadi.comm import comm_sequences
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.network import relay_paths
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import true_cost

@@ -17,6 +17,7 @@ from nbo_casadi import compile as cc
 from nbo_casadi import nbo as nbo_module
 from nbo_casadi import reference
 from nbo_casadi.cli import inspect_main
+from nbo_casadi.comm import comm_sequences, encode_comm
 from nbo_casadi.inspection import (
     STATE_NAMES,
     decode_comm,
@@ -27,7 +28,7 @@ from nbo_casadi.inspection import (
     p_names,
     x_names,
 )
-from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem, comm_sequences, encode_comm
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.scenario import replace
 from nbo_casadi.simulation import run
 

@@ -7,15 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from nbo_casadi.comm import CommParams, comm_sequences, encode_comm
 from nbo_casadi.kinematics import uav_step
-from nbo_casadi.nbo import (
-    CommParams,
-    PlanInputs,
-    ProblemStructure,
-    build_problem,
-    comm_sequences,
-    encode_comm,
-)
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.reference import nbo_cost
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import exhaustive_search, true_cost

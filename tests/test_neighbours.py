@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from nbo_casadi.cli import solve_main
-from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem, encode_comm
+from nbo_casadi.comm import CommParams, encode_comm
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.policies import (
     BroadcastPlan,
     neighbour_set,

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
+from nbo_casadi.comm import CommParams
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.scenario import load_scenario, parse_scenario, replace
 from nbo_casadi.sensor import measurement_covariance
 from nbo_casadi.simulation import act, plan_all, prior_covariance, run, sense_and_track, start

@@ -7,7 +7,7 @@ from dataclasses import replace as dc_replace
 import numpy as np
 import pytest
 
-from nbo_casadi.nbo import CommParams
+from nbo_casadi.comm import CommParams
 from nbo_casadi.policies import (
     PLANNERS,
     closest_in_range,

@@ -14,7 +14,8 @@ import itertools
 import numpy as np
 import pytest
 
-from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem, encode_comm
+from nbo_casadi.comm import CommParams, encode_comm
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.scenario import replace
 from nbo_casadi.search import (
     SEARCHES,

@@ -626,8 +626,9 @@ def test_a_cluttered_jpda_run_fuses_and_differs_from_gnn():
 def _one_step_trace(sc, target, covariance):
     """The NLP's trace term of one target after one plan step of UAV 0 flying straight from
     the origin at 20 m/s (UAV 1 far away and not booked)."""
+    from nbo_casadi.comm import CommParams
     from nbo_casadi.kinematics import uav_step
-    from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem
+    from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 
     structure = ProblemStructure(2, 1, 1, 0)
     problem = build_problem(sc, structure)

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from nbo_casadi import backup
+from nbo_casadi.comm import CommParams, encode_comm
 from nbo_casadi.inspection import g_names, inspect, x_names
 from nbo_casadi.kinematics import uav_step_clipped
-from nbo_casadi.nbo import CommParams, PlanInputs, ProblemStructure, build_problem, encode_comm
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, build_problem
 from nbo_casadi.scenario import ScenarioError, load_scenario, parse_scenario, replace
 from nbo_casadi.search import AgentFrame, SequenceScorer, exhaustive_search, true_cost
 from nbo_casadi.separation import PLAN_BUFFER, separation_rows

@@ -18,13 +18,8 @@ import numpy as np
 import pytest
 
 from nbo_casadi import nbo
-from nbo_casadi.nbo import (
-    CommParams,
-    ProblemStructure,
-    build_problem,
-    comm_sequences,
-    encode_comm,
-)
+from nbo_casadi.comm import CommParams, comm_sequences, encode_comm
+from nbo_casadi.nbo import ProblemStructure, build_problem
 from nbo_casadi.policies import view_inputs
 from nbo_casadi.scenario import load_scenario, replace
 from nbo_casadi.search import AgentFrame

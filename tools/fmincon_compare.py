@@ -44,16 +44,8 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
 from nbo_casadi import reference  # noqa: E402
-from nbo_casadi.nbo import (  # noqa: E402
-    CommParams,
-    CommSequence,
-    PlanInputs,
-    ProblemStructure,
-    booked_sensing,
-    build_problem,
-    comm_sequences,
-    encode_comm,
-)
+from nbo_casadi.comm import CommParams, CommSequence, comm_sequences, encode_comm  # noqa: E402
+from nbo_casadi.nbo import PlanInputs, ProblemStructure, booked_sensing, build_problem  # noqa: E402
 from nbo_casadi.policies import view_inputs  # noqa: E402
 from nbo_casadi.scenario import ScenarioError, load_scenario  # noqa: E402
 from nbo_casadi.search import true_cost  # noqa: E402
