@@ -1,14 +1,16 @@
 """Large teams with shared plans against greedy and fixed: the table and figure of nbo-mc
 studies of the team scenes, beside the benchmark's time per decision.
 
-    nbo-mc scenarios/team_32.yaml --runs 20 --policy nbo greedy --steps 10 --out out/t32
-    nbo-mc scenarios/team_32.yaml --runs 20 --policy fixed --steps 10 --out out/t32_fixed
+    nbo-mc scenarios/team_32.yaml --runs 20 --policy nbo greedy --steps 10 \
+        --set planner.coordination=shared --out out/t32
+    nbo-mc scenarios/team_32.yaml --runs 20 --policy fixed --steps 10 \
+        --set planner.coordination=shared --out out/t32_fixed
     python tools/bench.py --only teams --team-sizes 16 32 64 --joint-max 0 --json bench.json
     python tools/team_study.py out/t16 out/t32 out/t32_fixed --bench bench.json --figure teams.png
 
-The study folders hold team scenes' results.jsonl files with the cells ``policy=nbo`` (the
-scene's shared plans), ``policy=greedy`` and, optionally, ``policy=fixed`` (the scenes'
-shared plans too) on paired seeds (run i of every cell of one scene has the same seed, in
+The study folders hold team scenes' results.jsonl files with the cells ``policy=nbo`` (with
+shared plans, as above), ``policy=greedy`` and, optionally, ``policy=fixed`` (shared plans
+too) on paired seeds (run i of every cell of one scene has the same seed, in
 whichever folder it ran); records are grouped by the scene's N. Per N and policy: the
 finished runs, the mean tracking error (the paper's location error, m^2) and comm per step
 with their SEM, the least UAV distance over all runs and the steps closer than the
