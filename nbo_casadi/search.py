@@ -460,8 +460,9 @@ class SequenceScorer:
     messages' arguments m (each step's sender position and lag weights,
     :class:`~nbo_casadi.target_block.MessageScoring`: J's traces and cost-to-go), and c_k the comm
     cost of each single decision at the fixed trajectory (J's comm term is a sum over steps,
-    each set by that step's decision alone), evaluated once per option. Option o of step k
-    sets only step k's entries of m, so m(sequence) = m0 + sum_k delta_k[option_k] too; a
+    each set by that step's decision alone), summed from each sender's relay path once per
+    step. Option (g, lag) of step k sets only step k's entries of m, by the column of
+    dm/dcomm_w at w_k[g, lag], so m(sequence) = m0 + sum_k delta_k[option_k] too; a
     batch varies only m, x and p passed once. A sequence that first differs from the
     anchor (:meth:`~nbo_casadi.search.SequenceScorer.set_anchor`: the local search's
     incumbent) at plan step k >= 1 shares every target's recursion before stage k with it:
