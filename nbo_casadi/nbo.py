@@ -440,13 +440,10 @@ class NBOProblem:
             for row, used in enumerate(links):
                 use[row, np.searchsorted(n, [i for i, (a, _) in used if a >= s.n_planned])] = 1.0
             lengths = np.sum(use * fixed[k], axis=1)
-        pairs = _comm_pairs(s.n_uavs, s.n_planned if fixed is not None else s.n_uavs)
+        summed = self._summed_links(positions, k)
         length_of = {}
-        if pairs is not None:
-            n, a, b = pairs
-            d = positions[k, a] - positions[k, b]
-            d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
-            length_of = dict(zip(n.tolist(), link_length(d2).tolist(), strict=True))
+        if summed is not None:
+            length_of = dict(zip(summed[0].tolist(), summed[1].tolist(), strict=True))
         out = np.zeros(len(paths))
         for row, used in enumerate(links):
             length = lengths[row]
@@ -464,8 +461,19 @@ class NBOProblem:
         s = self.structure
         positions = self.positions(np.zeros(self.n_x), p)  # the others' nodes from p
         a, b, _ = _fixed_pairs(s.n_uavs, s.n_planned)
-        d2 = np.sum((positions[: s.horizon, a] - positions[: s.horizon, b]) ** 2, axis=-1)
-        return link_length(d2)
+        return _pair_lengths(positions, slice(0, s.horizon), a, b)
+
+    def _summed_links(self, positions: np.ndarray, nodes) -> tuple[np.ndarray, np.ndarray] | None:
+        """(pair indices, :func:`link_length` at ``nodes`` of ``positions``) of the links whose
+        lengths the NLP's comm term sums itself: those with a planned UAV (every pair where
+        no ``fixed_links`` are summed outside the graph), in pair order; None when none."""
+        s = self.structure
+        outside = "fixed_links" in self.p_groups
+        pairs = _comm_pairs(s.n_uavs, s.n_planned if outside else s.n_uavs)
+        if pairs is None:
+            return None
+        n, a, b = pairs
+        return n, _pair_lengths(positions, nodes, a, b)
 
     def comm_costs(
         self, x: np.ndarray, p: np.ndarray, positions: np.ndarray | None = None
@@ -480,13 +488,11 @@ class NBOProblem:
         group = {name: p[slice(*self.p_groups[name])] for name in ("link_use", "no_path", "beta")}
         use = group["link_use"].reshape((s.n_pairs, s.horizon), order="F")
         fixed = p[slice(*self.p_groups["fixed_links"])] if "fixed_links" in self.p_groups else None
-        pairs = _comm_pairs(s.n_uavs, s.n_planned if fixed is not None else s.n_uavs)
+        summed = self._summed_links(pos, slice(0, s.horizon))
         terms = [[]] * s.horizon
-        if pairs is not None:
-            n, a, b = pairs
-            d = pos[: s.horizon, a] - pos[: s.horizon, b]  # (H, pairs, 2)
-            d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
-            terms = (use[n].T * link_length(d2)).tolist()
+        if summed is not None:
+            n, lengths = summed  # (pairs,), (H, pairs)
+            terms = (use[n].T * lengths).tolist()
         out = np.zeros(s.horizon)
         for k, row in enumerate(terms):
             length = fixed[k] if fixed is not None else 0.0
@@ -694,6 +700,13 @@ def _fixed_pairs(n_uavs: int, n_planned: int) -> tuple[np.ndarray, np.ndarray, n
     """(a, b, pair index) of the UAV pairs a < b of which neither is planned."""
     rows = [(a, b, n) for (a, b), n in pair_index(n_uavs).items() if a >= n_planned]
     return tuple(np.array(v, int) for v in zip(*rows, strict=True))
+
+
+def _pair_lengths(positions: np.ndarray, nodes, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`link_length` of the links between UAVs a[i] and b[i] at ``nodes`` (an index or
+    a slice) of ``positions`` (H+1, N, 2): (pairs,) or (nodes, pairs)."""
+    d = positions[nodes, a] - positions[nodes, b]
+    return link_length(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
 
 
 def link_length(d2):

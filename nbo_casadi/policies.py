@@ -43,7 +43,7 @@ from .comm import CommParams, CommSequence
 from .kinematics import STATE_SIZE, level_flight, uav_step_clipped
 from .nbo import NBOProblem, PlanInputs, ProblemStructure, build_problem
 from .scenario import POLICIES, Scenario
-from .search import SEARCHES, Plan, solve_sequences
+from .search import SEARCHES, Plan, agent_first, solve_sequences
 
 
 @dataclass(frozen=True)
@@ -314,8 +314,7 @@ def shared_planner(scenario: Scenario) -> Planner:
     search = _search(scenario)
 
     def plan(view: AgentView) -> Decision:
-        N = len(view.uav_states)
-        perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
+        perm = agent_first(len(view.uav_states), view.agent)
         inputs = frame_inputs(view, scenario, perm, 1)
         x_guess = problem.initial_guess(inputs.uav_states, view.previous_plan)
         result = search(problem, inputs, 0, view.step, x_guess)
@@ -482,8 +481,7 @@ def shared_fixed_planner(scenario: Scenario) -> Planner:
     problem = build_problem(scenario, structure)
 
     def plan(view: AgentView) -> Decision:
-        N = len(view.uav_states)
-        perm = np.array([view.agent] + [j for j in range(N) if j != view.agent])
+        perm = agent_first(len(view.uav_states), view.agent)
         inputs = dc_replace(frame_inputs(view, scenario, perm, 1), beta=0.0)
         x_guess = problem.initial_guess(inputs.uav_states, view.previous_plan)
         p_none = problem.pack_params(inputs, CommParams.none(structure))

@@ -264,6 +264,12 @@ def exhaustive_search(
 
 
 # ----- fast search ---------------------------------------------------------------------------
+def agent_first(n_uavs: int, agent: int) -> np.ndarray:
+    """The agent frame's numbering: its UAV j is world UAV perm[j], the agent first, then the
+    others in order."""
+    return np.array([agent] + [j for j in range(n_uavs) if j != agent])
+
+
 class AgentFrame:
     """Agent ``agent``'s decentralized plan with the UAVs renumbered so that it is UAV 0.
 
@@ -277,7 +283,7 @@ class AgentFrame:
     def __init__(self, problem: NBOProblem, inputs: PlanInputs, agent: int):
         st = problem.structure
         self.original = problem
-        self.perm = np.array([agent] + [j for j in range(st.n_uavs) if j != agent])
+        self.perm = agent_first(st.n_uavs, agent)
         self.inv = np.argsort(self.perm)
         self.problem = build_problem(problem.scenario, _replace(st, own_sensor_only=True))
         self.inputs = PlanInputs(
