@@ -49,7 +49,6 @@ from .parallel import plan_views
 from .policies import AgentView, Decision, Planner, make_planner
 from .scenario import Scenario
 from .sensor import detection_probability, footprint_points, measure, measurement_covariance
-from .separation import closest_point
 from .targets import cv_model, target_step
 from .tracker import JpdaModel, Observation, Tracker
 
@@ -63,10 +62,8 @@ def min_pair_distance(positions: np.ndarray, after: np.ndarray | None = None) ->
     positions = np.asarray(positions, float)
     if len(positions) < 2:
         return None
-    a, b = np.triu_indices(len(positions), 1)
-    r0 = positions[a] - positions[b]
-    r1 = r0 if after is None else np.asarray(after, float)[a] - np.asarray(after, float)[b]
-    return float(np.min(np.linalg.norm(closest_point(r0, r1), axis=-1)))
+    end = positions if after is None else np.asarray(after, float)
+    return float(np.min(departures.pair_tick_distances(np.stack([positions, end], axis=1))))
 
 
 @dataclass
@@ -727,8 +724,9 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
     next_states = fly(s, world, [d.control for d in decisions], drifts)
     # the least distance during the step to k+1 (the flown world's along its FDM ticks); a
     # step closer than the separation, at k or on the way, is marked (never silent)
-    if world.flight is not None:  # and each pair's, which the straight lines cannot give
-        pairs = departures.pair_tick_distances(np.array([uav.path for uav in world.flight]))
+    flown_paths = None if world.flight is None else np.array([uav.path for uav in world.flight])
+    if flown_paths is not None:  # and each pair's, which the straight lines cannot give
+        pairs = departures.pair_tick_distances(flown_paths)
         record["pair_distances_to_next"] = pairs.tolist()
         along = float(np.min(pairs)) if len(pairs) else None
     else:
@@ -757,7 +755,7 @@ def act(state: RunState, decisions: list[Decision]) -> dict:
             reached = world.backup_disks or backup.disks_of(
                 protocol_states(s, next_states, k + 1), world.backup_sides, s, autopilot(world)
             )
-            paths = protocol_paths(s, k, np.array([uav.path for uav in world.flight]))
+            paths = protocol_paths(s, k, flown_paths)
             excess, shift = departures.departures(s, paths, committed, predicted, reached)
             record["flown_excess"], record["flown_shift"] = excess, shift
             record["beyond_model"] = departures.beyond(s, excess, shift)

@@ -176,13 +176,9 @@ def spread(x: np.ndarray) -> dict:
 
 
 def quantiles(e: np.ndarray) -> dict:
+    """:func:`spread` of each column of the step errors (position, heading, speed)."""
     return {
-        name: {
-            "p50": float(np.percentile(e[:, j], 50)),
-            "p99.9": float(np.percentile(e[:, j], 99.9)),
-            "max": float(e[:, j].max()),
-        }
-        for j, name in enumerate(("position_m", "heading_deg", "speed_m_s"))
+        name: spread(e[:, j]) for j, name in enumerate(("position_m", "heading_deg", "speed_m_s"))
     }
 
 
