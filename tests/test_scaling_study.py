@@ -40,15 +40,19 @@ def test_each_cell_is_a_valid_scenario_of_its_mode():
     for n in ss.SCALING_SIZES:
         modes = [m for m in ss.SCALING_MODES if ss.mode_cell(m, n) is not None]
         expected = (
-            ["neighbours 2", "shared", "greedy"] if n > ss.JOINT_MAX else list(ss.SCALING_MODES)
+            ["neighbours 2", "shared", "greedy", "fixed shared"]
+            if n > ss.JOINT_MAX
+            else list(ss.SCALING_MODES)
         )
-        if n <= ss.NEIGHBOURS + 1:
+        if n <= ss.NEIGHBOURS + 1 or n > ss.NEIGHBOURS_MAX:
             expected.remove("neighbours 2")  # K >= N - 1 is the joint plan
         assert modes == expected
         for mode in modes:
             sc = load_scenario(SCENARIOS / f"{ss.team_scene(n)}.yaml", ss.mode_cell(mode, n))
             policy = {"greedy": "greedy", "fixed": "fixed", "centralized": "centralized"}
-            assert sc.policy == policy.get(mode, "nbo")
+            assert sc.policy == policy.get(mode, policy.get(mode.split()[0], "nbo"))
+            if mode == "fixed shared":
+                assert sc.coordination == "shared"
             if sc.policy == "nbo":
                 assert sc.beta == ss.SCALING_BETA
                 assert sc.coordination == ("shared" if mode == "shared" else "joint")
@@ -137,6 +141,7 @@ def test_a_small_pass_runs_every_mode_and_draws_the_figure(tmp_path, monkeypatch
         "shared",
         "greedy",
         "fixed",
+        "fixed shared",
         "centralized",
     ]
     assert [r["mode"] for r in sizes["4"]["rows"]] == list(ss.SCALING_MODES)

@@ -4,16 +4,17 @@ Cells, on the team scenes ``scenarios/team_<N>.yaml`` (N UAVs abreast, N targets
 them: :mod:`nbo_casadi.teams`) for N in SCALING_SIZES, nbo at beta = 1 in each mode of
 SCALING_MODES where it builds: planning every UAV jointly (``joint``, the paper's method),
 jointly with the 2 nearest and the rest from their broadcast plans (``neighbours 2``, from
-N = 4, where it differs from joint), its own controls against the others' plans
-(``shared``); and the references: greedy everywhere, fixed and centralized, which optimise
-the joint kinematics, up to JOINT_MAX UAVs as joint does (a joint 16 x 16 NLP takes an
-11-minute first compile). All on paired seeds (run i of every cell of a scene has the same
-seed). The statistics read from them: per N and mode the mean error and comm with their
-SEM, the least UAV distance and the steps closer than the separation over all runs, the
-decision time (the median of the runs' median wall times per decision, and the largest of
-their p95s, after the first step, whose decisions build or load the NLPs), the error
-relative to centralized where it runs, and the paired differences of each mode against
-joint and against greedy.
+N = 4, where it differs from joint, up to NEIGHBOURS_MAX), its own controls against the
+others' plans (``shared``); and the references: greedy everywhere, fixed comm with shared
+plans (``fixed shared``) everywhere, and fixed and centralized, which optimise the joint
+kinematics, up to JOINT_MAX UAVs as joint does (a joint 16 x 16 NLP takes an 11-minute
+first compile). All on paired seeds (run i of every cell of a scene has the same seed).
+The statistics read from them: per N and mode the mean error and comm with their SEM, the
+least UAV distance and the steps closer than the separation over all runs, the decision
+time (the median of the runs' median wall times per decision, and the largest of their
+p95s, after the first step, whose decisions build or load the NLPs), the error relative to
+centralized where it runs, and the paired differences of each mode against joint and
+against greedy.
 """
 
 from __future__ import annotations
@@ -27,11 +28,20 @@ from .network_study import _paired, _paired_table
 from .paper import CENTRAL, ERR, FIXED, GREEDY, nbo
 from .stats import CellRecords, mean, ok, ratio, tradeoff_point
 
-SCALING_SIZES = (2, 4, 8, 16, 32)
+SCALING_SIZES = (2, 4, 8, 16, 32, 64)
 JOINT_MAX = 8  # joint, fixed and centralized run up to this team size
 SCALING_BETA = 1.0
-SCALING_MODES = ("joint", "neighbours 2", "shared", "greedy", "fixed", "centralized")
+SCALING_MODES = (
+    "joint",
+    "neighbours 2",
+    "shared",
+    "greedy",
+    "fixed",
+    "fixed shared",
+    "centralized",
+)
 NEIGHBOURS = 2  # K of the ``neighbours 2`` mode
+NEIGHBOURS_MAX = 16  # neighbours 2 runs up to this team size (at 16 it costs 5x shared's time)
 
 
 def team_scene(n: int) -> str:
@@ -41,14 +51,19 @@ def team_scene(n: int) -> str:
 
 def mode_cell(mode: str, n: int) -> dict | None:
     """A cell's overrides: ``mode`` on the N-UAV team; None where it does not run (joint,
-    fixed and centralized above JOINT_MAX; neighbours where K >= N - 1, which is joint)."""
+    fixed and centralized above JOINT_MAX; neighbours where K >= N - 1, which is joint, and
+    above NEIGHBOURS_MAX)."""
     joint_only = mode in ("joint", "fixed", "centralized")
-    if (joint_only and n > JOINT_MAX) or (mode == "neighbours 2" and NEIGHBOURS >= n - 1):
+    if joint_only and n > JOINT_MAX:
+        return None
+    if mode == "neighbours 2" and not NEIGHBOURS < n - 1 <= NEIGHBOURS_MAX - 1:
         return None
     if mode == "greedy":
         return dict(GREEDY)
     if mode == "fixed":
         return dict(FIXED)
+    if mode == "fixed shared":
+        return {**FIXED, "planner.coordination": "shared"}
     if mode == "centralized":
         return dict(CENTRAL)
     over = {**nbo(SCALING_BETA), "planner.coordination": "joint"}
@@ -128,6 +143,7 @@ _COLORS = {
     "shared": "C1",
     "greedy": "C3",
     "fixed": "C2",
+    "fixed shared": "C8",
     "centralized": "k",
 }
 _PANELS = (
