@@ -155,3 +155,14 @@ def test_a_small_pass_runs_every_mode_and_draws_the_figure(tmp_path, monkeypatch
     )
     assert shared["error"] == pytest.approx(joint["error"], rel=1e-3)
     assert "## Scaling the team" in (out / "summary.md").read_text()
+    # --report runs nothing: a pass cut to run 0 at N = 4 is summarized over the runs it has
+    path = out / "team_4" / "results.jsonl"
+    kept = [ln for ln in path.read_text().splitlines() if json.loads(ln)["index"] == 0]
+    path.write_text("\n".join(kept) + "\n")
+    assert main([*argv, "--quiet", "--only", "scaling", "--report"]) == 0
+    again = json.loads((out / "summary.json").read_text())
+    assert path.read_text() == "\n".join(kept) + "\n"
+    assert set(again["runs_computed"].values()) == {0}
+    assert again["scaling"]["sizes"]["2"]["rows"] == sizes["2"]["rows"]
+    assert {r["runs"] for r in again["scaling"]["sizes"]["4"]["rows"]} == {1}
+    assert [r["mode"] for r in again["scaling"]["sizes"]["4"]["rows"]] == list(ss.SCALING_MODES)

@@ -26,7 +26,7 @@ from .report import (
     summarize_cells,
     write_summary,
 )
-from .runner import StudyOutcome, run_study
+from .runner import StudyOutcome, finished_runs, run_study
 from .study import (
     STUDY_KEYS,
     Cell,
@@ -68,6 +68,7 @@ __all__ = [
     "plot_paired",
     "plot_results",
     "read_results",
+    "finished_runs",
     "run_study",
     "run_task",
     "run_trajectory",

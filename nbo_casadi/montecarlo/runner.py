@@ -49,6 +49,16 @@ def run_study(
         lock.release()
 
 
+def finished_runs(study: Study) -> StudyOutcome:
+    """The runs of ``study`` already in its results file, in task order, running none.
+
+    Reads without the lock, so it also reads a study another process is still running (its
+    last line, if cut short mid-write, is left out and the file left as it is)."""
+    records, note = read_results(study.results_path)
+    _todo, done = pending_tasks(study, records)
+    return StudyOutcome(done, 0, len(done), note, 0.0)
+
+
 def _run_locked(study, engine, progress, log, retry_failed) -> StudyOutcome:
     start = time.perf_counter()
     results = ResultsLog(study.results_path)  # locks the file before reading it

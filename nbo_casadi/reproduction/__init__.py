@@ -17,7 +17,7 @@ The parts, one concept each:
   figures and summary section;
 - :mod:`.sensing_study` -- the limited range, missed detections and clutter study: its
   cells, statistics, figures and summary section;
-- :mod:`.scaling_study` -- the team sizes 2 to 32 in each coordination mode: its cells,
+- :mod:`.scaling_study` -- the team sizes 2 to 64 in each coordination mode: its cells,
   statistics, figure and summary section;
 - :mod:`.cost` -- what a pass costs: its results' run time over every invocation, and the
   estimate of a full-size pass from the measured run times;

@@ -43,15 +43,18 @@ comma list of their names; default: all of them):
   false alarms per scan, one at a time about 350 m, 0.9, 0, beside the ideal sensor, for nbo
   at beta 1 that books Pd and q2 and nbo that does not, greedy and fixed, on two_uav and
   three_uav (20 paired runs per cell): error, GOSPA, comm, what awareness pays;
-- ``scaling``: the team scenes of 2 to 32 UAVs (``scenarios/team_<N>.yaml``), nbo at beta 1
-  with joint, neighbours-2 and shared plans, greedy, and fixed and centralized up to 8 UAVs
-  (20 paired runs per cell): error, comm, separation and time per decision against N.
+- ``scaling``: the team scenes of 2 to 64 UAVs (``scenarios/team_<N>.yaml``), nbo at beta 1
+  with joint, neighbours-2 (up to 16) and shared plans, greedy, fixed with shared plans, and
+  fixed and centralized up to 8 UAVs (20 paired runs per cell): error, comm, separation and
+  time per decision against N.
 
 Monte Carlo runs go through ``nbo_casadi.montecarlo`` (the engine of ``nbo-mc``): resumable
 results files under ``OUT/<scene>``, one per scenario file, holding the cells of every study
 selected (a cell several studies share -- policy, beta and scenario overrides -- runs once,
 with the largest run count asked for). Seeds come from the study seed and the run index, the
 same on any engine; run i uses the same seed in every cell and every scene (paired).
+``--report`` runs nothing and summarizes the runs already there, each cell over the runs it
+has (the trajectories study, which keeps no results file, is left out).
 
 Writes PNGs (``--figures DIR`` also saves small copies there, e.g. ``docs/figures``),
 ``summary.md`` and ``summary.json`` on the studies of this pass: for each claim the paper's
@@ -82,6 +85,7 @@ from ..montecarlo import (
     StudyError,
     StudyOutcome,
     code_versions,
+    finished_runs,
     group_by_cell,
     interrupt_on_sigterm,
     run_study,
@@ -142,6 +146,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--workers", type=int, default=0, help="worker processes (default: cores)")
     ap.add_argument("--dask", action="store_true", help="start a local dask cluster")
     ap.add_argument("--scheduler", help="address of an existing dask scheduler")
+    ap.add_argument(
+        "--report",
+        action="store_true",
+        help="run nothing: write the summary and figures of the runs already in OUT (a pass "
+        "stopped part way, or one still running; each cell counts the runs it has)",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     ap.add_argument(
         "--record",
@@ -259,22 +269,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         base_steps = args.steps or load_scenario(SCENARIOS / "two_uav.yaml").steps
         plan = plan_cells(selected, n, base_steps, args.steps)
         studies, names = make_studies(plan, args.seed, out, common)
-        engine = Engine(args.workers, args.scheduler, args.dask)
+        engine = (
+            Engine(1, None, False)
+            if args.report
+            else Engine(args.workers, args.scheduler, args.dask)
+        )
     except (StudyError, ScenarioError) as exc:
         return _bad_input(str(exc))
     walls, trajs, outcomes = {}, {}, {}
     interrupt_on_sigterm()
     try:
         with engine:
-            if "trajectories" in selected:
+            if "trajectories" in selected and not args.report:
                 t0 = time.perf_counter()
                 trajs = run_trajectories(engine, common, out, args.quiet)
                 walls["trajectories"] = time.perf_counter() - t0
             for scene, study in studies.items():
                 t0 = time.perf_counter()
-                outcomes[scene] = run_study(
-                    study, engine, progress=not args.quiet, log=None if args.quiet else print
-                )
+                if args.report:
+                    outcomes[scene] = finished_runs(study)
+                else:
+                    outcomes[scene] = run_study(
+                        study, engine, progress=not args.quiet, log=None if args.quiet else print
+                    )
                 walls[study.name] = time.perf_counter() - t0
     except KeyboardInterrupt:
         print(

@@ -114,7 +114,7 @@ def scaling_results(cell: CellRecords, runs: int) -> dict:
             for m in SCALING_MODES
             if (over := mode_cell(m, n)) is not None
         }
-        recs = {m: r for m, r in recs.items() if r is not None}
+        recs = {m: r for m, r in recs.items() if r}  # planned and with a run (--report)
         if not recs:
             continue
         central = mean(recs["centralized"], ERR) if "centralized" in recs else None
