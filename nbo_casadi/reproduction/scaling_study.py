@@ -147,15 +147,15 @@ _COLORS = {
     "centralized": "k",
 }
 _PANELS = (
-    ("time_median", "time per decision, median [s]", True),
+    ("time_median", "time per decision, median and largest p95 [s]", True),
     ("error", "mean location error [m^2]", True),
     ("comm", "mean communication cost", False),
 )
 
 
 def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, Path]:
-    """Time per decision (log), error (log) and comm against the team size (log 2), a line
-    per mode, SEM bars on the error and comm."""
+    """Time per decision (log; the median, a bar up to the largest p95), error (log) and
+    comm against the team size (log 2), a line per mode, SEM bars on the error and comm."""
     from .figures import _nan0, _plt, save
 
     plt = _plt()
@@ -173,7 +173,10 @@ def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
         x = [n for n, _ in pts]
         for ax, (metric, label, log) in zip(axes, _PANELS, strict=True):
             y = [r[metric] for _, r in pts]
-            err = [_nan0(r.get(f"{metric}_sem")) for _, r in pts]
+            if metric == "time_median":  # a bar up to the largest p95
+                err = [[0.0] * len(pts), [_nan0(r["time_p95"] - r[metric]) for _, r in pts]]
+            else:
+                err = [_nan0(r.get(f"{metric}_sem")) for _, r in pts]
             ax.errorbar(
                 x, y, yerr=err, fmt="o-", color=_COLORS[mode], ms=4, lw=1.2, capsize=2, label=mode
             )
@@ -186,10 +189,12 @@ def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
         ax.set_xlabel("team size N (N UAVs, N targets)")
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="best")
+    counts = sorted({r["runs"] for res in results["sizes"].values() for r in res["rows"]})
+    runs = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
     fig.suptitle(
         f"Scaling the team: nbo at beta = {results['beta']:g} in each coordination mode and "
-        f"the references; {results['runs']} paired runs per point (decision times: wall, "
-        "the median of the runs' medians after the first step)"
+        f"the references; {runs} paired runs per point (decision times: wall,\n"
+        "the median of the runs' medians after the first step, bars to the largest p95)"
     )
     fig.tight_layout()
     return {"scaling": save(fig, out / "scaling.png", small)}
@@ -203,7 +208,7 @@ def scaling_markdown(results: dict, fmt) -> list[str]:
         "",
         f"The team scenes (N UAVs, N targets), nbo at beta = {results['beta']:g}: joint, "
         f"neighbours {results['neighbours']} and shared plans; greedy, and fixed and "
-        f"centralized where the joint NLP builds; {results['runs']} paired runs per cell. "
+        f"centralized where the joint NLP builds; up to {results['runs']} paired runs per cell. "
         "Time: the wall time of one agent's decision, the median of the runs' medians and the "
         "largest of their p95s. 'vs centralized': the error over centralized's at the same N.",
         "",
