@@ -207,8 +207,9 @@ def scaling_markdown(results: dict, fmt) -> list[str]:
         "## Scaling the team",
         "",
         f"The team scenes (N UAVs, N targets), nbo at beta = {results['beta']:g}: joint, "
-        f"neighbours {results['neighbours']} and shared plans; greedy, and fixed and "
-        f"centralized where the joint NLP builds; up to {results['runs']} paired runs per cell. "
+        f"neighbours {results['neighbours']} and shared plans; greedy, fixed with shared "
+        "plans, and fixed and centralized where the joint NLP builds; up to "
+        f"{results['runs']} paired runs per cell. "
         "Time: the wall time of one agent's decision, the median of the runs' medians and the "
         "largest of their p95s. 'vs centralized': the error over centralized's at the same N.",
         "",
