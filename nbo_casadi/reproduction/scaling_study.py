@@ -149,13 +149,14 @@ _COLORS = {
 _PANELS = (
     ("time_median", "time per decision, median and largest p95 [s]", True),
     ("error", "mean location error [m^2]", True),
-    ("comm", "mean communication cost", False),
+    ("comm", "mean communication cost (0, then log)", "symlog"),
 )
 
 
 def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, Path]:
     """Time per decision (log; the median, a bar up to the largest p95), error (log) and
-    comm against the team size (log 2), a line per mode, SEM bars on the error and comm."""
+    comm (linear below 1, log above) against the team size (log 2), a line per mode, SEM
+    bars on the error and comm."""
     from .figures import _nan0, _plt, save
 
     plt = _plt()
@@ -181,7 +182,9 @@ def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
                 x, y, yerr=err, fmt="o-", color=_COLORS[mode], ms=4, lw=1.2, capsize=2, label=mode
             )
             ax.set_ylabel(label)
-            if log:
+            if log == "symlog":  # greedy's and centralized's comm is 0
+                ax.set_yscale("symlog", linthresh=1.0)
+            elif log:
                 ax.set_yscale("log")
     for ax in axes:
         ax.set_xscale("log", base=2)
