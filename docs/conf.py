@@ -43,7 +43,7 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "data", "Thumbs.db", ".DS_Store"]  # data: study results of record
 templates_path: list[str] = []
 
 html_theme = "furo"

@@ -220,11 +220,16 @@ def scaling_markdown(results: dict, fmt) -> list[str]:
         "steps < s | time median [ms] | time p95 [ms] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+
+    def versus_central(r: dict) -> str:  # blank where centralized does not run
+        v = r["error_vs_centralized"]
+        return fmt(v) if math.isfinite(v) else ""
+
     for n, res in results["sizes"].items():
         for r in res["rows"]:
             lines.append(
                 f"| {n} | {r['mode']} | {r['runs']} | {fmt(r['error'])} ({fmt(r['error_sem'])}) "
-                f"| {fmt(r['error_vs_centralized'])} | {fmt(r['comm'], 3)} "
+                f"| {versus_central(r)} | {fmt(r['comm'], 3)} "
                 f"({fmt(r['comm_sem'], 3)}) | {fmt(r['least_distance'], 1)} | "
                 f"{r['violations']} | {fmt(1e3 * r['time_median'], 0)} | "
                 f"{fmt(1e3 * r['time_p95'], 0)} |"
