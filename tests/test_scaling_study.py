@@ -166,3 +166,9 @@ def test_a_small_pass_runs_every_mode_and_draws_the_figure(tmp_path, monkeypatch
     assert again["scaling"]["sizes"]["2"]["rows"] == sizes["2"]["rows"]
     assert {r["runs"] for r in again["scaling"]["sizes"]["4"]["rows"]} == {1}
     assert [r["mode"] for r in again["scaling"]["sizes"]["4"]["rows"]] == list(ss.SCALING_MODES)
+
+
+def test_a_report_of_no_runs_is_bad_input(tmp_path, capsys):
+    out = tmp_path / "empty"
+    assert main(["--out", str(out), "--quiet", "--only", "scaling", "--report"]) == 2
+    assert "holds no finished run" in capsys.readouterr().err

@@ -300,6 +300,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_ERROR
+    if args.report and not any(o.records for o in outcomes.values()):
+        return _bad_input(f"--report: {out} holds no finished run of the studies selected")
     cell = cell_records(names, {scene: group_by_cell(o.records) for scene, o in outcomes.items()})
     figs = trajectory_figures(trajs, out, small) if trajs else {}
     results, more_figs = _results(
