@@ -32,11 +32,13 @@ import numpy as np
 
 from nbo_casadi.scenario import Scenario, ScenarioError, load_scenario, parse_set
 from nbo_casadi.sensor import measurement_covariance
+from nbo_casadi.tracker import covariance_update
 
 
 def message_value(P: np.ndarray, R: np.ndarray) -> float:
-    """Tr P - Tr P+ of a 2 x 2 position covariance P updated by a measurement of noise R."""
-    return float(np.trace(P @ np.linalg.solve(P + R, P)))
+    """Tr P - Tr P+ of a 2 x 2 position covariance P updated by a measurement of noise R
+    (the tracker's and the NLP's update, :func:`nbo_casadi.tracker.covariance_update`)."""
+    return float(np.trace(P) - np.trace(covariance_update(P, R)))
 
 
 def value_matrices(step: dict, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:

@@ -56,7 +56,7 @@ def mode_cell(mode: str, n: int) -> dict | None:
     joint_only = mode in ("joint", "fixed", "centralized")
     if joint_only and n > JOINT_MAX:
         return None
-    if mode == "neighbours 2" and not NEIGHBOURS < n - 1 <= NEIGHBOURS_MAX - 1:
+    if mode == "neighbours 2" and not NEIGHBOURS + 1 < n <= NEIGHBOURS_MAX:
         return None
     if mode == "greedy":
         return dict(GREEDY)
@@ -147,9 +147,9 @@ _COLORS = {
     "centralized": "k",
 }
 _PANELS = (
-    ("time_median", "time per decision, median and largest p95 [s]", True),
-    ("error", "mean location error [m^2]", True),
-    ("comm", "mean communication cost (0, then log)", "symlog"),
+    ("time_median", "time per decision, median and largest p95 [s]", "log"),
+    ("error", "mean location error [m^2]", "log"),
+    ("comm", "mean communication cost (0, then log)", "symlog"),  # greedy's comm is 0
 )
 
 
@@ -172,7 +172,7 @@ def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
         if not pts:
             continue
         x = [n for n, _ in pts]
-        for ax, (metric, label, log) in zip(axes, _PANELS, strict=True):
+        for ax, (metric, label, scale) in zip(axes, _PANELS, strict=True):
             y = [r[metric] for _, r in pts]
             if metric == "time_median":  # a bar up to the largest p95
                 err = [[0.0] * len(pts), [_nan0(r["time_p95"] - r[metric]) for _, r in pts]]
@@ -182,10 +182,7 @@ def scaling_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
                 x, y, yerr=err, fmt="o-", color=_COLORS[mode], ms=4, lw=1.2, capsize=2, label=mode
             )
             ax.set_ylabel(label)
-            if log == "symlog":  # greedy's and centralized's comm is 0
-                ax.set_yscale("symlog", linthresh=1.0)
-            elif log:
-                ax.set_yscale("log")
+            ax.set_yscale(scale, **({"linthresh": 1.0} if scale == "symlog" else {}))
     for ax in axes:
         ax.set_xscale("log", base=2)
         ax.set_xticks(sizes, [str(n) for n in sizes])
