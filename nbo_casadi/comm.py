@@ -11,14 +11,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import product
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from .network import pair_index, path_links, relay_paths
 
-if TYPE_CHECKING:
-    from .nbo import ProblemStructure
+
+class PlanShape(Protocol):
+    """The sizes a comm sequence is encoded over (:class:`nbo_casadi.nbo.ProblemStructure`
+    has them): H plan steps, N UAVs, history L, and N (N - 1) / 2 UAV pairs."""
+
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def n_uavs(self) -> int: ...
+    @property
+    def history(self) -> int: ...
+    @property
+    def n_pairs(self) -> int: ...
+
 
 # a comm decision: None (send nothing) or (g, lag), and a sequence of H of them
 CommDecision = tuple[int, int] | None
@@ -35,7 +47,7 @@ class CommParams:
     no_path: np.ndarray  # (H,)
 
     @staticmethod
-    def none(structure: ProblemStructure) -> CommParams:
+    def none(structure: PlanShape) -> CommParams:
         s = structure
         return CommParams(
             np.zeros((s.horizon, s.n_uavs, s.history + 1)),
@@ -56,7 +68,7 @@ def comm_options(agent: int, n_uavs: int, history: int, step: int, k: int) -> li
     ]
 
 
-def comm_sequences(agent: int, structure: ProblemStructure, step: int) -> list[CommSequence]:
+def comm_sequences(agent: int, structure: PlanShape, step: int) -> list[CommSequence]:
     """Every comm sequence over the horizon: (1 + (N-1)(L+1))^H of them (fewer at the start)."""
     s = structure
     return list(
@@ -71,7 +83,7 @@ def plan_paths(positions: np.ndarray, comm_range: float, agent: int) -> list[dic
 
 
 def encode_comm(
-    structure: ProblemStructure,
+    structure: PlanShape,
     agent: int,
     sequence: CommSequence,
     positions: np.ndarray,
