@@ -172,6 +172,33 @@ def test_figures_and_summary_section(tmp_path):
     assert text.count("Awareness, aware - unaware (paired):") == 2 * len(ss.SENSING_AXES)
 
 
+def test_figures_and_summary_of_a_pass_not_finished(tmp_path):
+    """--report draws a pass part-way: one scene with no cell run, the other with only the
+    ideal sensor's nbo and the clutter axis (a log panel with nothing on it stays linear)."""
+    table = Table()
+    keep = {cell_key(ss.policy_cell("nbo aware", {}))}
+    keep |= {
+        cell_key(ss.policy_cell(p, ss.sensor_overrides(ss.CLUTTER, v)))
+        for p in ss.POLICIES
+        for v in ss.SENSING_AXES[ss.CLUTTER]
+    }
+    table.table = {k: v for k, v in table.table.items() if k in keep}
+
+    def partial(scene, over, runs=None):
+        return table(scene, over, runs) if scene == "two_uav" else None
+
+    res = ss.sensing_results(partial, 3)
+    assert res["scenes"]["three_uav"]["ideal"] == []
+    assert [r["policy"] for r in res["scenes"]["two_uav"]["ideal"]] == ["nbo aware", "nbo unaware"]
+    # the range axis has only its base value, the cell the clutter axis shares with it
+    range_rows = res["scenes"]["two_uav"]["axes"][ss.RANGE]["rows"]
+    assert {r["value"] for r in range_rows} == {ss.SENSING_BASE[ss.RANGE]}
+    figs = ss.sensing_figures(res, tmp_path, None)
+    assert all(path.stat().st_size > 0 for path in figs.values())
+    text = "\n".join(ss.sensing_markdown(res, _fmt))
+    assert "### three_uav" in text
+
+
 def test_a_small_pass_runs_its_cells_with_their_sensors(tmp_path, monkeypatch):
     """End to end on a smaller grid (the base sensor, and clutter 2 beside it): every cell
     runs with its sensor keys, the clutter cells count false alarms, the summary has every

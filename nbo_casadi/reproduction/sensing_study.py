@@ -192,8 +192,9 @@ def sensing_figures(results: dict, out: Path, small: Path | None) -> dict[str, P
             axes[-1, j].set_xticks(SENSING_AXES[key])
         for i, (_, label) in enumerate(_METRICS):
             axes[i, 0].set_ylabel(label)
-        for ax in axes[0]:
-            ax.set_yscale("log")  # a lost track's error is orders above the others'
+        for ax in axes[0]:  # a lost track's error is orders above the others'
+            if any(y > 0 for line in ax.get_lines() for y in line.get_ydata()):
+                ax.set_yscale("log")  # (a panel with no cell run yet stays linear)
 
         for ax in axes.flat:
             ax.grid(True, alpha=0.3)
