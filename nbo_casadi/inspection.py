@@ -250,7 +250,12 @@ def derivative_structure(problem: NBOProblem) -> dict:
 
 def formulation(problem: NBOProblem) -> str:
     """How the covariance recursion enters the NLP (``solver.formulation``)."""
-    if not problem.n_lifted:
+    if problem.message_scoring is not None:
+        text = (
+            f"mapped: one target's covariance recursion is one function, mapped over the "
+            f"{problem.structure.n_targets} targets (its derivatives split at it)"
+        )
+    elif not problem.n_lifted:
         text = "nested: the covariance recursion is one expression of x and p"
     else:
         text = (

@@ -42,8 +42,13 @@ fast with N and M (two_uav 0.18 M SX instructions, N = M = 8 2.5 M). ``lifted``:
 of every covariance update (its 10 independent entries) and each step's message-sender
 position become variables z with the equalities z = update(previous z, ...), so the
 Hessian is a sum of small blocks (N = M = 8: 0.18 M). Plans keep the (controls, states)
-vector x; the solver starts z where x puts it (:meth:`NBOProblem.nlp_x0`). ``auto`` lifts
-from N M >= LIFTED_FROM_SENSOR_PAIRS, where the nested Hessian is too large to compile.
+vector x; the solver starts z where x puts it (:meth:`NBOProblem.nlp_x0`). ``mapped``: in a
+plan that books one sensor (the agent frame, the shared-plan frame, greedy), one target's
+recursion is a CasADi function of its inputs (the agent's path, each step's message-sender
+position and weights, the other UAVs' end positions), mapped over the M targets, its
+derivatives split at it (:mod:`nbo_casadi.target_block`): the generated code holds one
+target's block, whatever M is. ``auto`` lifts from N M >= LIFTED_FROM_SENSOR_PAIRS, where
+the nested Hessian is too large to compile, and maps a one-UAV plan's targets instead.
 
 Minimum separation s (``uav.min_separation``, 0 = off: nothing of it is in the graph): the
 rows of :mod:`nbo_casadi.separation` keep the planned UAVs' backup disks
@@ -60,6 +65,7 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from dataclasses import replace as dc_replace
 
 import casadi as ca
 import numpy as np
@@ -1027,6 +1033,22 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     lifted = _lifted(sc, st)
     nlp_traces, nlp_ectg = belief(lift) if lifted else (traces, ectg)
+    # solver.formulation mapped, with senders among the planned UAVs (a joint plan): each
+    # step's message-sender position, a weighted sum of planned positions, is lifted, so that
+    # every input of the block the NLP calls is a selection of its variables (the split
+    # derivatives' condition) and its Hessian stays the block's size
+    nlp_block = targets[0] if targets else None
+    if nlp_block is not None and sc.solver_formulation == "mapped":
+        at_sel = nlp_block.messages[0]
+        sel = nlp_block.args[at_sel]
+        if sel.numel() and ca.depends_on(sel, ca.vertcat(*[ca.vec(v) for _, v in x_parts])):
+            args = list(nlp_block.args)
+            args[at_sel] = ca.horzcat(
+                *[lift(sel[:, k], f"msg_pos[{k}]") for k in range(sel.shape[1])]
+            )
+            nlp_block = dc_replace(nlp_block, args=args)
+            trace_t, ectg_t = nlp_block.mapped(*args)
+            nlp_traces, nlp_ectg = trace_t.T, ectg_t.T
 
     # communication cost along the fixed relay path, and link-length constraints
     pairs = list(pair_index(N))
@@ -1054,8 +1076,9 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     if sc.ectg != "none":
         f += ca.sum1(ectg)
     # the NLP: nested, or with the lifted variables z and their defining equalities
-    z = ca.vertcat(*lifted_vars) if lifted else ca.SX(0, 1)
-    z_value = ca.vertcat(*nested_at) if lifted else ca.SX(0, 1)
+    z, z_value = ca.SX(0, 1), ca.SX(0, 1)  # unless lifted (or the mapped plan's senders)
+    if lifted_vars:
+        z, z_value = ca.vertcat(*lifted_vars), ca.vertcat(*(nested_at if lifted else lifted_at))
     lifted_defects = [v - value for v, value in zip(lifted_vars, lifted_at, strict=True)]
     f_nlp = ca.sum2(ca.sum1(nlp_traces)) + ca.sum2(comm) + sep.penalty
     if sc.ectg != "none":
@@ -1071,13 +1094,13 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     x_groups = groups(
         x_parts
-        + ([("lifted", z)] if lifted else [])
+        + ([("lifted", z)] if z.numel() else [])
         + ([("separation_slack", sep.slack)] if sep.slack.numel() else [])
     )
     p_groups = groups(P.items())
     n_dyn, n_links = STATE_SIZE * n_planned * H, len(links)
     g_groups = {"dynamics": (0, n_dyn), "link_length": (n_dyn, n_dyn + n_links)}
-    if lifted:
+    if z.numel():
         g_groups["lifted"] = (n_dyn + n_links, g.numel() - sep.rows.numel())
     if sep.rows.numel():
         g_groups["separation"] = (g.numel() - sep.rows.numel(), g.numel())
@@ -1119,7 +1142,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     # instructions in f, g and the derivatives IPOPT's oracle builds from them
     nlp = {"x": ca.vertcat(x, z, sep.slack), "p": p, "f": ca.cse(f_nlp), "g": ca.cse(g)}
     if targets:  # the shared-plan frame: the targets' derivatives from the block, mapped
-        split = split_derivatives(nlp, ca.sum2(comm) + sep.penalty, targets[0])
+        split = split_derivatives(nlp, ca.sum2(comm) + sep.penalty, nlp_block)
         if solver_opts["hessian"] != "exact":  # IPOPT's L-BFGS asks for no Hessian
             split.pop("hess_lag", None)
         options.update(split)
@@ -1183,6 +1206,8 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     as many targets as would be lifted) is nested under ``auto``: its targets' recursions are
     one mapped block (:func:`_mapped`), each dense in the one planned UAV."""
     choice = scenario.solver_formulation
+    if choice == "mapped" and not structure.own_sensor_only:
+        choice = "auto"  # a plan that books every sensor (the centralized reference)
     if choice == "auto":
         if structure.shared_plans or _one_uav_mapped(structure):
             return False
@@ -1199,9 +1224,12 @@ def _one_uav_mapped(structure: ProblemStructure) -> bool:
 
 def _mapped(scenario: Scenario, structure: ProblemStructure) -> bool:
     """Whether one target's belief recursion is a CasADi function mapped over the targets
-    (the nested shared-plan frame, and a nested one-UAV plan of many targets): the generated
-    code then holds one block and its derivatives once, whatever M is, instead of M
-    unrolled copies."""
+    (the nested shared-plan frame, a nested one-UAV plan of many targets, and with
+    ``solver.formulation: mapped`` every plan that books the agent's own sensor alone): the
+    generated code then holds one block and its derivatives once, whatever M is, instead of
+    M unrolled copies."""
+    if scenario.solver_formulation == "mapped" and structure.own_sensor_only:
+        return True
     one_uav = structure.shared_plans or _one_uav_mapped(structure)
     return one_uav and not _lifted(scenario, structure)
 

@@ -429,9 +429,11 @@ class Scenario:
     )  # fmt: skip
     solver_formulation: str = key(
         "solver.formulation", str, "auto",
-        f"NLP form: nested, lifted (covariances as variables), auto (lifted from N M >= "
+        f"NLP form: nested, lifted (covariances as variables), mapped (one target's "
+        "recursion a function mapped over the targets, in every plan that books one sensor; "
+        "the centralized reference as auto), auto (lifted from N M >= "
         f"{LIFTED_FROM_SENSOR_PAIRS}; a one-UAV plan's targets one mapped block instead)",
-        choices=("nested", "lifted", "auto"), model=True,
+        choices=("nested", "lifted", "mapped", "auto"), model=True,
     )  # fmt: skip
     solver_warm_start: bool = key(
         "solver.warm_start", bool, True,
@@ -674,14 +676,19 @@ def problem_size(
     number of decision variables (controls and states, plus the lifted covariance entries),
     the covariance updates of the recursion and the estimated build memory in bytes."""
     N, M, H = n_uavs, n_targets, horizon
+    auto = "lifted" if N * M >= LIFTED_FROM_SENSOR_PAIRS else "nested"
     if formulation == "auto":
-        formulation = "lifted" if N * M >= LIFTED_FROM_SENSOR_PAIRS else "nested"
+        formulation = auto
+    # mapped: the plan itself holds one target's block, but a planner also builds the NLP in
+    # world numbering, which books every sensor and is built as auto builds it
+    sized = auto if formulation == "mapped" else formulation
     updates = N * M * H
     pairs = N * (N - 1) // 2
     variables = 6 * N * H  # 2 controls + 4 states per UAV and plan step
     mb = 1024**2
     if formulation == "lifted":
         variables += 10 * (updates + M * H) + 2 * H  # lifted covariances, message senders
+    if sized == "lifted":
         memory = 0.45 * mb * updates + 0.03 * mb * pairs * H
     else:
         memory = 0.1 * mb * N * M * (N + 1) * H * H

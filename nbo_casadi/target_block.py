@@ -109,29 +109,32 @@ def message_scoring(x: ca.SX, p: ca.SX, comm_w: ca.SX, block: TargetBlock) -> Me
 
 
 def split_derivatives(nlp: dict, f_rest: ca.SX, block: TargetBlock) -> dict:
-    """IPOPT's gradient and Hessian of the Lagrangian of a shared-plan NLP, split at the
-    mapped target block, as ``nlpsol`` options (``grad_f``, ``hess_lag``); {} where the
-    split does not apply.
+    """IPOPT's gradient and Hessian of the Lagrangian of an NLP with a mapped target block,
+    split at the block, as ``nlpsol`` options (``grad_f``, ``hess_lag``); {} where the split
+    does not apply.
 
-    With f = sum_m c_m(o(x), p) + f_rest(x, p), where only the block's own path o depends
-    on x and o = S x is a selection of the planned states (multiple shooting):
+    With f = sum_m c_m(o(x), p) + f_rest(x, p), where the block's inputs that depend on x,
+    o, are a selection o = S x of the NLP's variables (the planned states of multiple
+    shooting: the agent's own path, and in a joint plan the other UAVs' end positions and
+    the lifted message-sender positions):
 
         grad f     = S^T sum_m grad_o c_m + grad f_rest
         hess L     = lam_f S^T (sum_m hess_o c_m) S + hess (lam_f f_rest + lam_g^T g)
 
-    The block's gradient and 2H x 2H Hessian are one function mapped over the targets (a
-    loop in the generated code), where CasADi's own derivatives of the SX graph call the
-    block's derivative once per target and planned coordinate, each call copying every
-    input (docs/performance.md has the sizes)."""
+    The block's gradient and Hessian in o are one function mapped over the targets (a loop
+    in the generated code), where CasADi's own derivatives of the SX graph call the block's
+    derivative once per target and planned coordinate, each call copying every input
+    (docs/performance.md has the sizes)."""
     x, p, g = nlp["x"], nlp["p"], nlp["g"]
     own_at = next(i for i, v in enumerate(block.inputs) if v is block.own)
-    if any(ca.depends_on(a, x) for i, a in enumerate(block.args) if i != own_at):
-        return {}
-    S = ca.jacobian(ca.vec(block.args[own_at]), x)
-    if ca.depends_on(S, x):
+    planned = [own_at] + [
+        i for i, a in enumerate(block.args) if i != own_at and a.numel() and ca.depends_on(a, x)
+    ]
+    S = ca.jacobian(ca.vertcat(*[ca.vec(block.args[i]) for i in planned]), x)
+    if ca.depends_on(S, x) or ca.depends_on(S, p):
         return {}
     S = ca.evalf(S)
-    o = ca.vec(block.own)
+    o = ca.vertcat(*[ca.vec(block.inputs[i]) for i in planned])
     hess_c, grad_c = ca.hessian(block.cost, o)
     # empty inputs (no history, no delay) left out: mapped, CasADi's C copies them from null
     used = [n for n, v in enumerate(block.inputs) if v.numel()]

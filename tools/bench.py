@@ -332,14 +332,14 @@ def team_row(args: tuple) -> dict:
     (which the compile may slow)."""
     import resource
 
-    coordination, n, k, steps = args
+    coordination, n, k, steps, formulation = args
     from nbo_casadi.policies import make_planner
 
     with tempfile.TemporaryDirectory() as cache:
         os.environ[cc.CACHE_ENV] = cache
         set_compile(True)
         keys = {"planner.coordination": coordination, "planner.neighbours": k}
-        sc = generated(n, n, steps=steps, **keys)
+        sc = generated(n, n, steps=steps, **keys, **{"solver.formulation": formulation})
         fixed = coordination == "shared" or 0 < k < n - 1  # UAVs left to broadcast plans
         st = ProblemStructure(
             n, n, sc.horizon, sc.history, own_sensor_only=True, shared_plans=fixed,
@@ -368,6 +368,7 @@ def team_row(args: tuple) -> dict:
         return {
             "coordination": coordination,
             "neighbours": k,
+            "formulation": formulation,
             "n_uavs": n,
             "n_targets": n,
             "build_s": build_s,
@@ -382,17 +383,20 @@ def team_row(args: tuple) -> dict:
 
 
 def team_mode(row: dict) -> str:
-    """A teams row's mode: its coordination, with ``K = k`` for planner.neighbours."""
-    k = row.get("neighbours", 0)
-    return f"{row['coordination']} K={k}" if k else row["coordination"]
+    """A teams row's mode: its coordination, with ``K = k`` for planner.neighbours and the
+    solver.formulation where it is not auto."""
+    k, form = row.get("neighbours", 0), row.get("formulation", "auto")
+    mode = f"{row['coordination']} K={k}" if k else row["coordination"]
+    return mode if form == "auto" else f"{mode}, {form}"
 
 
-def bench_teams(cases, steps: int) -> list:
-    """:func:`team_row` of each (coordination, N, K) in a fresh process of its own."""
+def bench_teams(cases, steps: int, formulation: str = "auto") -> list:
+    """:func:`team_row` of each (coordination, N, K) in a fresh process of its own, its NLPs
+    built with ``formulation`` (solver.formulation)."""
     rows = []
     for case in cases:
         with mp.get_context("spawn").Pool(1) as pool:
-            rows.append(pool.apply(team_row, ((*case, steps),)))
+            rows.append(pool.apply(team_row, ((*case, steps, formulation),)))
         r = rows[-1]
         print(
             f"  {team_mode(r)} N=M={r['n_uavs']}: compile {r['first_compile_s']:.0f} s, "
@@ -845,6 +849,12 @@ def main(argv=None) -> int:
         default=[],
         help="planner.neighbours K of extra joint rows in the teams section (each N > K)",
     )
+    ap.add_argument(
+        "--formulation",
+        default="auto",
+        choices=["auto", "nested", "lifted", "mapped"],
+        help="solver.formulation of the teams section's rows",
+    )
     args = ap.parse_args(argv)
     if args.only is not None:
         args.skip = [name for name in SECTIONS if name not in args.only]
@@ -900,7 +910,7 @@ def main(argv=None) -> int:
             ("joint", n, 0) for n in sizes if n <= args.joint_max
         ]
         teams += [("joint", n, k) for k in args.neighbours for n in sizes if 0 < k < n]
-        res["teams"] = bench_teams(teams, 2 if q else 3)
+        res["teams"] = bench_teams(teams, 2 if q else 3, args.formulation)
     if "separation" not in args.skip:
         scenes = (
             [("2x2", generated(2, 2), 2)]

@@ -4,6 +4,7 @@
     python tools/decision_cpu.py --root ../old --n 16                   # another one
     python tools/decision_cpu.py --n 32 --policy greedy                  # the baseline
     python tools/decision_cpu.py --n 64 --scorer                         # the comm scorer alone
+    python tools/decision_cpu.py --n 8 --coordination joint --formulation mapped
 
 Runs ``--steps`` steps of the nbo policy and reports the median and p95 CPU of every
 decision after the first step (the first may wait on a compile), one process, warm compile
@@ -32,6 +33,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("--coordination", default="shared", choices=["joint", "shared"])
     ap.add_argument("--policy", default="nbo", choices=["nbo", "greedy"])
+    ap.add_argument("--formulation", default="auto", choices=["auto", "nested", "lifted", "mapped"])
     ap.add_argument("--scorer", action="store_true", help="time the comm scorer's build alone")
     args = ap.parse_args(argv)
     root = str(Path(args.root).resolve())
@@ -43,6 +45,8 @@ def main(argv=None) -> int:
     from nbo_casadi.policies import make_planner
 
     extra = {"planner.coordination": args.coordination} if args.coordination != "joint" else {}
+    if args.formulation != "auto":
+        extra["solver.formulation"] = args.formulation
     sc = bench.generated(args.n, args.n, steps=args.steps, **extra)
     if args.scorer:
         return _scorer(root, sc)
@@ -59,7 +63,8 @@ def main(argv=None) -> int:
         sim.act(state, decisions)
     ms = 1000.0 * np.asarray(cpu)
     print(
-        f"{root} N = M = {args.n} {args.policy} {args.coordination}: CPU per decision median "
+        f"{root} N = M = {args.n} {args.policy} {args.coordination} {args.formulation}: CPU "
+        "per decision median "
         f"{np.median(ms):.1f} ms, p95 {np.percentile(ms, 95):.1f} ms ({len(ms)} decisions)"
     )
     return 0
