@@ -253,8 +253,15 @@ def formulation(problem: NBOProblem) -> str:
     if problem.message_scoring is not None:
         text = (
             f"mapped: one target's covariance recursion is one function, mapped over the "
-            f"{problem.structure.n_targets} targets (its derivatives split at it)"
+            f"{problem.structure.n_targets} targets"
         )
+        if problem.n_lifted:
+            text += (
+                f", each step's message-sender position lifted ({problem.n_lifted} variables "
+                "in group 'lifted', each defined by an equality)"
+            )
+        if {"grad_f", "hess_lag"} <= set(problem.options):
+            text += "; gradient and Hessian split at the block"
     elif not problem.n_lifted:
         text = "nested: the covariance recursion is one expression of x and p"
     else:

@@ -131,6 +131,48 @@ def test_the_mapped_joint_derivatives_split_at_the_block_are_casadis_own(three_u
         np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
 
 
+def test_a_mapped_neighbours_plan_splits_its_derivatives_alike(three_uav):
+    """planner.neighbours with solver.formulation mapped: the planned neighbour's positions
+    enter the block's sender and end inputs, lifted and selected like a joint plan's; the
+    split derivatives are CasADi's own and the cost terms the nested frame's."""
+    from dataclasses import replace as dc_replace
+
+    from nbo_casadi.compile import library_options
+
+    sc = replace(three_uav, **{"planner.coordination": "joint", "planner.neighbours": 1})
+    st = ProblemStructure(
+        3, sc.n_targets, sc.horizon, sc.history, own_sensor_only=True, shared_plans=True,
+        neighbours=1,
+    )  # fmt: skip
+    mapped, auto = (nbo._build(nbo._model_only(replace(sc, **k)), st) for k in (MAPPED, {}))
+    assert mapped.n_lifted > 0 and auto.n_lifted == 0 and "hess_lag" not in auto.options
+    rng = np.random.default_rng(13)
+    inputs = random_inputs(mapped, rng, beta=5.0)
+    plan = inputs.uav_states[2] + np.outer(np.arange(1, sc.horizon + 1), [20.0, 0.0, 0.0, 0.0])
+    inputs = dc_replace(inputs, other_plans=plan[None])
+    x = mapped.rollout(inputs.uav_states, random_controls(mapped, rng))
+    positions = mapped.positions(x, mapped.pack_params(inputs, CommParams.none(st)))
+    sequence = ((1, 0), (2, 1), None, (2, 0), (1, 1), (2, 0))[: sc.horizon]
+    p = mapped.pack_params(inputs, encode_comm(st, 0, sequence, positions, sc.comm_range))
+    a, b = mapped.terms(x, p), auto.terms(x, p)
+    for name in ("trace", "comm", "ectg"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-9)
+    own = ca.nlpsol("own", "ipopt", mapped.nlp, library_options(mapped.options))
+    xn = mapped.nlp_x0(x, p) + rng.normal(0, 0.5, mapped.nlp["x"].numel())
+    lam_f, lam_g = 1.3, rng.normal(0, 10, mapped.nlp["g"].numel())
+    np.testing.assert_allclose(
+        np.asarray(mapped.options["grad_f"](xn, p)[1]),
+        np.asarray(own.get_function("nlp_grad_f")(xn, p)[1]),
+        rtol=1e-10,
+        atol=1e-9,
+    )
+    h_own = own.get_function("nlp_hess_l")(xn, p, lam_f, lam_g)
+    h_split = mapped.options["hess_lag"](xn, p, lam_f, lam_g)
+    assert h_split.sparsity() == h_own.sparsity()
+    scale = np.max(np.abs(h_own.nonzeros()))
+    np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
+
+
 def test_the_mapped_joint_solve_is_the_nested_solve(three_uav):
     """IPOPT reaches the nested NLP's optimum on the mapped one."""
     mapped, nested, st = _pair(three_uav)
