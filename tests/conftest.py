@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from nbo_casadi.scenario import load_scenario, replace
@@ -27,6 +28,30 @@ def load_tool(name: str):
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def assert_split_is_casadis_own(problem, x: np.ndarray, p: np.ndarray, rng) -> None:
+    """The gradient and Lagrangian Hessian ``problem`` gives IPOPT split at its target block
+    (``grad_f``, ``hess_lag``) equal those CasADi derives from the whole graph, with the same
+    sparsity, at the plan ``x`` moved at random (with random multipliers)."""
+    import casadi as ca
+
+    from nbo_casadi.compile import library_options
+
+    assert {"grad_f", "hess_lag"} <= set(problem.options)
+    own = ca.nlpsol("own", "ipopt", problem.nlp, library_options(problem.options))
+    xn = problem.nlp_x0(x, p)
+    xn = xn + rng.normal(0, 0.5, xn.size)
+    lam_f, lam_g = rng.uniform(0.5, 2.0), rng.normal(0, 10, problem.nlp["g"].numel())
+    f_own, g_own = own.get_function("nlp_grad_f")(xn, p)
+    f_split, g_split = problem.options["grad_f"](xn, p)
+    assert float(f_split) == pytest.approx(float(f_own), rel=1e-12)
+    np.testing.assert_allclose(np.asarray(g_split), np.asarray(g_own), rtol=1e-10, atol=1e-9)
+    h_own = own.get_function("nlp_hess_l")(xn, p, lam_f, lam_g)
+    h_split = problem.options["hess_lag"](xn, p, lam_f, lam_g)
+    assert h_split.sparsity() == h_own.sparsity()
+    scale = np.max(np.abs(h_own.nonzeros()))
+    np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
 
 
 # the scenes as the paper models them: no minimum separation (the shipped files set one). The

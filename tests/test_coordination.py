@@ -16,7 +16,7 @@ from nbo_casadi.results import without_timings
 from nbo_casadi.scenario import ScenarioError, load_scenario, replace
 from nbo_casadi.simulation import act, advance, plan_all, run, sense_and_track, start, views
 
-from .conftest import SCENARIOS
+from .conftest import SCENARIOS, assert_split_is_casadis_own
 
 
 def _shared(sc):
@@ -185,8 +185,6 @@ def test_the_split_derivatives_are_casadis_own(three_uav, keys):
     the same sparsity, at a planned state with messages booked and the separation rows on
     (with the cost-to-go or without it and without history; with a delay-aware belief); a
     joint NLP keeps CasADi's own, and IPOPT's L-BFGS gets no Hessian."""
-    from nbo_casadi.compile import library_options
-
     keys = {"planner.beta": 30.0, "uav.min_separation": 25.0, **keys}
     sc = _shared(replace(three_uav, **keys))
     problem, view, inputs = _agent0_at_step1(sc, shared=True)
@@ -198,21 +196,8 @@ def test_the_split_derivatives_are_casadis_own(three_uav, keys):
     lag = min(1, sc.history)
     comm = encode_comm(st, 0, ((1, lag), None, (2, 0)) * 2, positions, sc.comm_range)
     p = problem.pack_params(inputs, comm)
-    own = ca.nlpsol("own", "ipopt", problem.nlp, library_options(problem.options))
-    n_g = problem.nlp["g"].numel()
     for _ in range(3):
-        xn = problem.nlp_x0(x, p)
-        xn = xn + rng.normal(0, 0.5, xn.size)
-        lam_f, lam_g = rng.uniform(0.5, 2.0), rng.normal(0, 10, n_g)
-        f_own, g_own = own.get_function("nlp_grad_f")(xn, p)
-        f_split, g_split = problem.options["grad_f"](xn, p)
-        assert float(f_split) == pytest.approx(float(f_own), rel=1e-12)
-        np.testing.assert_allclose(np.asarray(g_split), np.asarray(g_own), rtol=1e-10, atol=1e-9)
-        h_own = own.get_function("nlp_hess_l")(xn, p, lam_f, lam_g)
-        h_split = problem.options["hess_lag"](xn, p, lam_f, lam_g)
-        assert h_split.sparsity() == h_own.sparsity()
-        scale = np.max(np.abs(h_own.nonzeros()))
-        np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
+        assert_split_is_casadis_own(problem, x, p, rng)
     joint, _, _ = _agent0_at_step1(three_uav, shared=False)
     assert "hess_lag" not in joint.options
     lbfgs, _, _ = _agent0_at_step1(replace(sc, **{"solver.hessian": "limited-memory"}), True)

@@ -14,6 +14,7 @@ from nbo_casadi.scenario import problem_size, replace
 from nbo_casadi.simulation import run
 from nbo_casadi.teams import team_scenario
 
+from .conftest import assert_split_is_casadis_own
 from .test_nbo import random_controls, random_inputs
 
 MAPPED = {"solver.formulation": "mapped"}
@@ -106,29 +107,12 @@ def test_the_mapped_joint_derivatives_split_at_the_block_are_casadis_own(three_u
     """IPOPT's gradient and Lagrangian Hessian of the mapped joint NLP, split at the target
     block (its planned inputs: the agent's path, the lifted sender positions, the other
     UAVs' end positions), equal CasADi's own of the whole graph, with the same sparsity."""
-    from nbo_casadi.compile import library_options
-
     sc = replace(three_uav, **keys)
     mapped, nested, st = _pair(sc)
-    assert {"grad_f", "hess_lag"} <= set(mapped.options)
-    own = ca.nlpsol("own", "ipopt", mapped.nlp, library_options(mapped.options))
     rng = np.random.default_rng(12)
-    n_g = mapped.nlp["g"].numel()
     for seed in range(2):
         inputs, x, comm = _snapshot(nested, st, sc, seed)
-        p = mapped.pack_params(inputs, comm)
-        xn = mapped.nlp_x0(x, p)
-        xn = xn + rng.normal(0, 0.5, xn.size)
-        lam_f, lam_g = rng.uniform(0.5, 2.0), rng.normal(0, 10, n_g)
-        f_own, g_own = own.get_function("nlp_grad_f")(xn, p)
-        f_split, g_split = mapped.options["grad_f"](xn, p)
-        assert float(f_split) == pytest.approx(float(f_own), rel=1e-12)
-        np.testing.assert_allclose(np.asarray(g_split), np.asarray(g_own), rtol=1e-10, atol=1e-9)
-        h_own = own.get_function("nlp_hess_l")(xn, p, lam_f, lam_g)
-        h_split = mapped.options["hess_lag"](xn, p, lam_f, lam_g)
-        assert h_split.sparsity() == h_own.sparsity()
-        scale = np.max(np.abs(h_own.nonzeros()))
-        np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
+        assert_split_is_casadis_own(mapped, x, mapped.pack_params(inputs, comm), rng)
 
 
 def test_a_mapped_neighbours_plan_splits_its_derivatives_alike(three_uav):
@@ -136,8 +120,6 @@ def test_a_mapped_neighbours_plan_splits_its_derivatives_alike(three_uav):
     enter the block's sender and end inputs, lifted and selected like a joint plan's; the
     split derivatives are CasADi's own and the cost terms the nested frame's."""
     from dataclasses import replace as dc_replace
-
-    from nbo_casadi.compile import library_options
 
     sc = replace(three_uav, **{"planner.coordination": "joint", "planner.neighbours": 1})
     st = ProblemStructure(
@@ -157,20 +139,7 @@ def test_a_mapped_neighbours_plan_splits_its_derivatives_alike(three_uav):
     a, b = mapped.terms(x, p), auto.terms(x, p)
     for name in ("trace", "comm", "ectg"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-9)
-    own = ca.nlpsol("own", "ipopt", mapped.nlp, library_options(mapped.options))
-    xn = mapped.nlp_x0(x, p) + rng.normal(0, 0.5, mapped.nlp["x"].numel())
-    lam_f, lam_g = 1.3, rng.normal(0, 10, mapped.nlp["g"].numel())
-    np.testing.assert_allclose(
-        np.asarray(mapped.options["grad_f"](xn, p)[1]),
-        np.asarray(own.get_function("nlp_grad_f")(xn, p)[1]),
-        rtol=1e-10,
-        atol=1e-9,
-    )
-    h_own = own.get_function("nlp_hess_l")(xn, p, lam_f, lam_g)
-    h_split = mapped.options["hess_lag"](xn, p, lam_f, lam_g)
-    assert h_split.sparsity() == h_own.sparsity()
-    scale = np.max(np.abs(h_own.nonzeros()))
-    np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
+    assert_split_is_casadis_own(mapped, x, p, rng)
 
 
 def test_the_mapped_joint_solve_is_the_nested_solve(three_uav):
