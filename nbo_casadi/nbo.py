@@ -47,8 +47,9 @@ plan that books one sensor (the agent frame, the shared-plan frame, greedy), one
 recursion is a CasADi function of its inputs (the agent's path, each step's message-sender
 position and weights, the other UAVs' end positions), mapped over the M targets, its
 derivatives split at it (:mod:`nbo_casadi.target_block`): the generated code holds one
-target's block, whatever M is. ``auto`` lifts from N M >= LIFTED_FROM_SENSOR_PAIRS, where
-the nested Hessian is too large to compile, and maps a one-UAV plan's targets instead.
+target's block, whatever M is. ``auto`` from N M >= LIFTED_FROM_SENSOR_PAIRS, where the
+nested Hessian is too large to compile: an agent's own joint plan and a one-UAV plan mapped,
+a plan that books every sensor (the centralized reference) lifted.
 
 Minimum separation s (``uav.min_separation``, 0 = off: nothing of it is in the graph): the
 rows of :mod:`nbo_casadi.separation` keep the planned UAVs' backup disks
@@ -1033,12 +1034,12 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     lifted = _lifted(sc, st)
     nlp_traces, nlp_ectg = belief(lift) if lifted else (traces, ectg)
-    # solver.formulation mapped, with senders among the planned UAVs (a joint plan): each
-    # step's message-sender position, a weighted sum of planned positions, is lifted, so that
-    # every input of the block the NLP calls is a selection of its variables (the split
-    # derivatives' condition) and its Hessian stays the block's size
+    # solver.formulation mapped (and auto's joint plan), with senders among the planned
+    # UAVs: each step's message-sender position, a weighted sum of planned positions, is
+    # lifted, so that every input of the block the NLP calls is a selection of its variables
+    # (the split derivatives' condition) and its Hessian stays the block's size
     nlp_block = targets[0] if targets else None
-    if nlp_block is not None and sc.solver_formulation == "mapped":
+    if nlp_block is not None and (sc.solver_formulation == "mapped" or _joint_mapped(st)):
         at_sel = nlp_block.messages[0]
         sel = nlp_block.args[at_sel]
         if sel.numel() and ca.depends_on(sel, ca.vertcat(*[ca.vec(v) for _, v in x_parts])):
@@ -1203,16 +1204,29 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
     from LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs on: there the nested Hessian is above
     the 500 k instructions we compile (3 x 4, 6 x 2), while 2 x 4 and 4 x 2 still compile
     and solve faster nested). A plan of one UAV (the shared-plan frame, and a greedy plan of
-    as many targets as would be lifted) is nested under ``auto``: its targets' recursions are
-    one mapped block (:func:`_mapped`), each dense in the one planned UAV."""
+    as many targets as would be lifted) and an agent's own joint plan of as many pairs are
+    not lifted under ``auto``: their targets' recursions are one mapped block
+    (:func:`_mapped`)."""
     choice = scenario.solver_formulation
     if choice == "mapped" and not structure.own_sensor_only:
         choice = "auto"  # a plan that books every sensor (the centralized reference)
     if choice == "auto":
-        if structure.shared_plans or _one_uav_mapped(structure):
+        if structure.shared_plans or _one_uav_mapped(structure) or _joint_mapped(structure):
             return False
         return structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
     return choice == "lifted"
+
+
+def _joint_mapped(structure: ProblemStructure) -> bool:
+    """An agent's own joint plan (the agent frame: every UAV planned, its sensor alone
+    booked) of LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs or more, which ``auto`` maps as
+    ``mapped`` does instead of lifting: the same NLP, 0.5-0.7x the CPU per decision from 3 x 4
+    to 16 x 16 and a fifth of the compile at 16 x 16 (docs/performance.md)."""
+    return (
+        structure.own_sensor_only
+        and not structure.shared_plans
+        and structure.n_uavs * structure.n_targets >= LIFTED_FROM_SENSOR_PAIRS
+    )
 
 
 def _one_uav_mapped(structure: ProblemStructure) -> bool:
@@ -1229,6 +1243,8 @@ def _mapped(scenario: Scenario, structure: ProblemStructure) -> bool:
     generated code then holds one block and its derivatives once, whatever M is, instead of
     M unrolled copies."""
     if scenario.solver_formulation == "mapped" and structure.own_sensor_only:
+        return True
+    if scenario.solver_formulation == "auto" and _joint_mapped(structure):
         return True
     one_uav = structure.shared_plans or _one_uav_mapped(structure)
     return one_uav and not _lifted(scenario, structure)

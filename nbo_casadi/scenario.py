@@ -431,8 +431,9 @@ class Scenario:
         "solver.formulation", str, "auto",
         f"NLP form: nested, lifted (covariances as variables), mapped (one target's "
         "recursion a function mapped over the targets, in every plan that books one sensor; "
-        "the centralized reference as auto), auto (lifted from N M >= "
-        f"{LIFTED_FROM_SENSOR_PAIRS}; a one-UAV plan's targets one mapped block instead)",
+        "the centralized reference as auto), auto (from N M >= "
+        f"{LIFTED_FROM_SENSOR_PAIRS}: an agent's joint plan and a one-UAV plan mapped, the "
+        "centralized reference lifted)",
         choices=("nested", "lifted", "mapped", "auto"), model=True,
     )  # fmt: skip
     solver_warm_start: bool = key(

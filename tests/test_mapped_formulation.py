@@ -202,3 +202,28 @@ def test_a_mapped_run_flies_the_nested_run(three_uav):
 
     assert sent(a) == sent(b) and sum(map(len, sent(a))) > 0
     np.testing.assert_allclose([s["uavs"] for s in a], [s["uavs"] for s in b], atol=1e-4)
+
+
+def test_auto_maps_an_agents_joint_plan_from_twelve_pairs_and_lifts_the_centralized_one():
+    """solver.formulation auto: an agent's own joint plan of N M >= 12 is the mapped NLP (the
+    same graph as mapped builds: lifted senders, split derivatives), below 12 nested; the
+    plan that books every sensor is lifted from 12 pairs; the shared-plan frame with
+    neighbours keeps its mapped block without lifting its senders."""
+    sc = team_scenario(3, 4, {"steps": 3})
+    H, L = sc.horizon, sc.history
+    agent = ProblemStructure(3, 4, H, L, own_sensor_only=True)
+    auto = nbo._build(nbo._model_only(sc), agent)
+    mapped = nbo._build(nbo._model_only(replace(sc, **MAPPED)), agent)
+    assert nbo._mapped(sc, agent) and not nbo._lifted(sc, agent)
+    assert auto.n_lifted == mapped.n_lifted == 2 * H and "hess_lag" in auto.options
+    assert instructions(auto.solver.get_function("nlp_hess_l")) == instructions(
+        mapped.solver.get_function("nlp_hess_l")
+    )
+    small = ProblemStructure(3, 2, H, L, own_sensor_only=True)
+    assert not nbo._mapped(sc, small) and not nbo._lifted(sc, small)
+    central = ProblemStructure(3, 4, H, L)
+    assert nbo._lifted(sc, central) and not nbo._mapped(sc, central)
+    team = team_scenario(4, 4, {"steps": 3})
+    frame = ProblemStructure(4, 4, H, L, own_sensor_only=True, shared_plans=True, neighbours=1)
+    neighbours = nbo._build(nbo._model_only(team), frame)
+    assert neighbours.message_scoring is not None and neighbours.n_lifted == 0

@@ -1,10 +1,11 @@
-"""CPU per decision on bench.py's generated N = M scene, for paired A/B runs of two checkouts.
+"""CPU per decision on bench.py's generated N x M scene, for paired A/B runs of two checkouts
+or two formulations.
 
     python tools/decision_cpu.py --n 16 --coordination shared            # this checkout
     python tools/decision_cpu.py --root ../old --n 16                   # another one
     python tools/decision_cpu.py --n 32 --policy greedy                  # the baseline
     python tools/decision_cpu.py --n 64 --scorer                         # the comm scorer alone
-    python tools/decision_cpu.py --n 8 --coordination joint --formulation mapped
+    python tools/decision_cpu.py --n 3 --targets 4 --coordination joint --formulation lifted
 
 Runs ``--steps`` steps of the nbo policy and reports the median and p95 CPU of every
 decision after the first step (the first may wait on a compile), one process, warm compile
@@ -30,6 +31,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", default=str(Path(__file__).resolve().parents[1]))
     ap.add_argument("--n", type=int, default=16, help="N = M of the generated scene")
+    ap.add_argument("--targets", type=int, default=None, help="M, if not N")
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("--coordination", default="shared", choices=["joint", "shared"])
     ap.add_argument("--policy", default="nbo", choices=["nbo", "greedy"])
@@ -47,7 +49,8 @@ def main(argv=None) -> int:
     extra = {"planner.coordination": args.coordination} if args.coordination != "joint" else {}
     if args.formulation != "auto":
         extra["solver.formulation"] = args.formulation
-    sc = bench.generated(args.n, args.n, steps=args.steps, **extra)
+    m = args.n if args.targets is None else args.targets
+    sc = bench.generated(args.n, m, steps=args.steps, **extra)
     if args.scorer:
         return _scorer(root, sc)
     state = sim.start(sc, planner=make_planner(sc, args.policy))
@@ -63,7 +66,7 @@ def main(argv=None) -> int:
         sim.act(state, decisions)
     ms = 1000.0 * np.asarray(cpu)
     print(
-        f"{root} N = M = {args.n} {args.policy} {args.coordination} {args.formulation}: CPU "
+        f"{root} N = {args.n}, M = {m} {args.policy} {args.coordination} {args.formulation}: CPU "
         "per decision median "
         f"{np.median(ms):.1f} ms, p95 {np.percentile(ms, 95):.1f} ms ({len(ms)} decisions)"
     )
