@@ -39,11 +39,11 @@ def test_the_shipped_team_scenes_are_the_generators(n):
 def test_each_cell_is_a_valid_scenario_of_its_mode():
     for n in ss.SCALING_SIZES:
         modes = [m for m in ss.SCALING_MODES if ss.mode_cell(m, n) is not None]
-        expected = (
-            ["neighbours 2", "shared", "greedy", "fixed shared"]
-            if n > ss.JOINT_MAX
-            else list(ss.SCALING_MODES)
-        )
+        expected = list(ss.SCALING_MODES)
+        if n > ss.REFERENCE_MAX:
+            expected = [m for m in expected if m not in ("fixed", "centralized")]
+        if n > ss.JOINT_MAX:
+            expected.remove("joint")
         if n <= ss.NEIGHBOURS + 1 or n > ss.NEIGHBOURS_MAX:
             expected.remove("neighbours 2")  # K >= N - 1 is the joint plan
         assert modes == expected

@@ -7,8 +7,8 @@ jointly with the 2 nearest and the rest from their broadcast plans (``neighbours
 N = 4, where it differs from joint, up to NEIGHBOURS_MAX), its own controls against the
 others' plans (``shared``); and the references: greedy everywhere, fixed comm with shared
 plans (``fixed shared``) everywhere, and fixed and centralized, which optimise the joint
-kinematics, up to JOINT_MAX UAVs as joint does (a joint 16 x 16 NLP takes an 11-minute
-first compile). All on paired seeds (run i of every cell of a scene has the same seed).
+kinematics, up to REFERENCE_MAX UAVs; joint runs up to JOINT_MAX. All on paired seeds (run i
+of every cell of a scene has the same seed).
 The statistics read from them: per N and mode the mean error and comm with their SEM, the
 least UAV distance and the steps closer than the separation over all runs, the decision
 time (the median of the runs' median wall times per decision, and the largest of their
@@ -29,7 +29,10 @@ from .paper import CENTRAL, ERR, FIXED, GREEDY, nbo
 from .stats import CellRecords, mean, ok, ratio, tradeoff_point
 
 SCALING_SIZES = (2, 4, 8, 16, 32, 64)
-JOINT_MAX = 8  # joint, fixed and centralized run up to this team size
+JOINT_MAX = 16  # joint runs up to this team size (16 x 16: 0.5 s a decision, docs/performance.md)
+# fixed and centralized, the references with the joint kinematics, up to this one (fixed at 8
+# decides in twice joint's time; centralized books every sensor, a lifted NLP past 8 x 8)
+REFERENCE_MAX = 8
 SCALING_BETA = 1.0
 SCALING_MODES = (
     "joint",
@@ -50,11 +53,12 @@ def team_scene(n: int) -> str:
 
 
 def mode_cell(mode: str, n: int) -> dict | None:
-    """A cell's overrides: ``mode`` on the N-UAV team; None where it does not run (joint,
-    fixed and centralized above JOINT_MAX; neighbours where K >= N - 1, which is joint, and
-    above NEIGHBOURS_MAX)."""
-    joint_only = mode in ("joint", "fixed", "centralized")
-    if joint_only and n > JOINT_MAX:
+    """A cell's overrides: ``mode`` on the N-UAV team; None where it does not run (joint
+    above JOINT_MAX, fixed and centralized above REFERENCE_MAX; neighbours where K >= N - 1,
+    which is joint, and above NEIGHBOURS_MAX)."""
+    if mode == "joint" and n > JOINT_MAX:
+        return None
+    if mode in ("fixed", "centralized") and n > REFERENCE_MAX:
         return None
     if mode == "neighbours 2" and not NEIGHBOURS + 1 < n <= NEIGHBOURS_MAX:
         return None
@@ -206,9 +210,9 @@ def scaling_markdown(results: dict, fmt) -> list[str]:
     lines = [
         "## Scaling the team",
         "",
-        f"The team scenes (N UAVs, N targets), nbo at beta = {results['beta']:g}: joint, "
-        f"neighbours {results['neighbours']} and shared plans; greedy, fixed with shared "
-        "plans, and fixed and centralized where the joint NLP builds; up to "
+        f"The team scenes (N UAVs, N targets), nbo at beta = {results['beta']:g}: joint (up "
+        f"to {JOINT_MAX} UAVs), neighbours {results['neighbours']} and shared plans; greedy, "
+        f"fixed with shared plans, and fixed and centralized up to {REFERENCE_MAX}; up to "
         f"{results['runs']} paired runs per cell. "
         "Time: the wall time of one agent's decision, the median of the runs' medians and the "
         "largest of their p95s. 'vs centralized': the error over centralized's at the same N.",
