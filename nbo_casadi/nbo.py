@@ -1220,8 +1220,8 @@ def _lifted(scenario: Scenario, structure: ProblemStructure) -> bool:
 def _joint_mapped(structure: ProblemStructure) -> bool:
     """An agent's own joint plan (the agent frame: every UAV planned, its sensor alone
     booked) of LIFTED_FROM_SENSOR_PAIRS (UAV, target) pairs or more, which ``auto`` maps as
-    ``mapped`` does instead of lifting: the same NLP, 0.5-0.7x the CPU per decision from 3 x 4
-    to 16 x 16 and a fifth of the compile at 16 x 16 (docs/performance.md)."""
+    ``mapped`` does instead of lifting: the same NLP, cheaper to compile and to solve
+    (docs/performance.md, "Joint plans of 16 UAVs")."""
     return (
         structure.own_sensor_only
         and not structure.shared_plans
