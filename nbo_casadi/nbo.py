@@ -772,6 +772,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     x_parts = [(f"controls[{j}]", U[j]) for j in range(n_planned)] + [
         (f"states[{j}]", X[j]) for j in range(n_planned)
     ]
+    x = ca.vertcat(*[ca.vec(v) for _, v in x_parts])
     # parameters
     P = {
         "s0": ca.SX.sym("s0", STATE_SIZE, N),
@@ -1042,7 +1043,7 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
     if nlp_block is not None and (sc.solver_formulation == "mapped" or _joint_mapped(st)):
         at_sel = nlp_block.messages[0]
         sel = nlp_block.args[at_sel]
-        if sel.numel() and ca.depends_on(sel, ca.vertcat(*[ca.vec(v) for _, v in x_parts])):
+        if sel.numel() and ca.depends_on(sel, x):
             args = list(nlp_block.args)
             args[at_sel] = ca.horzcat(
                 *[lift(sel[:, k], f"msg_pos[{k}]") for k in range(sel.shape[1])]
@@ -1071,7 +1072,6 @@ def _build(scenario: Scenario, structure: ProblemStructure) -> NBOProblem:
 
     sep = separation_block(sc, st, state, P)
 
-    x = ca.vertcat(*[ca.vec(v) for _, v in x_parts])
     p = ca.vertcat(*[ca.vec(v) for v in P.values()])
     f = ca.sum2(ca.sum1(traces)) + ca.sum2(comm)
     if sc.ectg != "none":

@@ -54,6 +54,21 @@ def assert_split_is_casadis_own(problem, x: np.ndarray, p: np.ndarray, rng) -> N
     np.testing.assert_allclose(h_split.nonzeros(), h_own.nonzeros(), atol=1e-10 * scale)
 
 
+def assert_scorer_is_true_cost(problem, inputs, step: int, x: np.ndarray, rng) -> None:
+    """The split comm scorer (``search.SequenceScorer``) of ``problem`` at the plan ``x``
+    gives 12 random sequences the true cost ``search.true_cost`` gives them, and they cost
+    differently."""
+    from nbo_casadi.search import SequenceScorer, true_cost
+
+    scorer = SequenceScorer(problem, inputs, 0, step, x)
+    assert scorer.split
+    batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
+    got = scorer.evaluate(batch)
+    want = [true_cost(problem, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
+    assert len({round(w, 6) for w in want}) > 6  # the sequences cost differently
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
 # the scenes as the paper models them: no minimum separation (the shipped files set one). The
 # model tests check this NLP against the independent reference; test_separation.py turns it on.
 PAPER_MODEL = {"uav.min_separation": 0.0}

@@ -16,7 +16,7 @@ from nbo_casadi.results import without_timings
 from nbo_casadi.scenario import ScenarioError, load_scenario, replace
 from nbo_casadi.simulation import act, advance, plan_all, run, sense_and_track, start, views
 
-from .conftest import SCENARIOS, assert_split_is_casadis_own
+from .conftest import SCENARIOS, assert_scorer_is_true_cost, assert_split_is_casadis_own
 
 
 def _shared(sc):
@@ -443,19 +443,11 @@ def _agent0_at_step1(sc, shared: bool):
 def test_the_shared_scorer_splits_off_the_comm_cost_exactly(three_uav):
     """The shared-plan scorer's belief (the messages' arguments varied alone, each
     decision's comm cost added) is the true cost of each sequence at the fixed trajectory."""
-    from nbo_casadi.search import SequenceScorer, true_cost
-
     sc = _shared(replace(three_uav, **{"planner.beta": 30.0}))
     problem, view, inputs = _agent0_at_step1(sc, shared=True)
     rng = np.random.default_rng(5)
     x = problem.rollout(inputs.uav_states, rng.uniform(-0.3, 0.3, (1, sc.horizon, 2)))
-    scorer = SequenceScorer(problem, inputs, 0, view.step, x)
-    assert scorer.split
-    batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
-    got = scorer.evaluate(batch)
-    want = [true_cost(problem, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
-    assert len({round(w, 6) for w in want}) > 6  # the sequences cost differently
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+    assert_scorer_is_true_cost(problem, inputs, view.step, x, rng)
 
 
 @pytest.mark.parametrize("delay", [0, 1])

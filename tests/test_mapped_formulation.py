@@ -14,7 +14,7 @@ from nbo_casadi.scenario import problem_size, replace
 from nbo_casadi.simulation import run
 from nbo_casadi.teams import team_scenario
 
-from .conftest import assert_split_is_casadis_own
+from .conftest import assert_scorer_is_true_cost, assert_split_is_casadis_own
 from .test_nbo import random_controls, random_inputs
 
 MAPPED = {"solver.formulation": "mapped"}
@@ -160,19 +160,10 @@ def test_the_mapped_joint_solve_is_the_nested_solve(three_uav):
 def test_the_joint_scorer_on_a_mapped_nlp_splits_off_the_comm_cost_exactly(three_uav):
     """The comm search's split scorer (belief of the messages' arguments plus each decision's
     comm cost) serves the mapped joint plan: each sequence's true cost at the fixed plan."""
-    from nbo_casadi.search import SequenceScorer, true_cost
-
     sc = replace(three_uav, **{"planner.beta": 30.0})
     mapped, _nested, st = _pair(sc)
-    rng = np.random.default_rng(6)
     inputs, x, _ = _snapshot(mapped, st, sc, 6)
-    scorer = SequenceScorer(mapped, inputs, 0, 3, x)
-    assert scorer.split
-    batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
-    got = scorer.evaluate(batch)
-    want = [true_cost(mapped, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
-    assert len({round(w, 6) for w in want}) > 6  # the sequences cost differently
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+    assert_scorer_is_true_cost(mapped, inputs, 3, x, np.random.default_rng(6))
 
 
 def test_a_plan_that_books_every_sensor_is_built_as_auto_builds_it(three_uav):

@@ -19,7 +19,7 @@ from nbo_casadi.results import without_timings
 from nbo_casadi.scenario import load_scenario, replace
 from nbo_casadi.simulation import act, advance, plan_all, run, sense_and_track, start, views
 
-from .conftest import SCENARIOS, load_tool
+from .conftest import SCENARIOS, assert_scorer_is_true_cost, load_tool
 from .test_cli import tiny_file
 from .test_coordination import _rollout, held_joint_solve
 from .test_separation import assert_slice_kept_s
@@ -277,8 +277,6 @@ def test_the_neighbours_scorer_splits_off_the_comm_cost_exactly(three_uav):
     """Four UAVs, K = 1 (two fixed UAVs, whose links are summed outside the graph): the
     numpy comm costs are the NLP's comm term to the bit with every relay link used, and the
     scorer's split J is the true cost of each sequence at a fixed trajectory."""
-    from nbo_casadi.search import SequenceScorer, true_cost
-
     sc = _k(_four_uav(replace(three_uav, **{"planner.beta": 30.0})), 1)
     N, M, H, L = sc.n_uavs, sc.n_targets, sc.horizon, sc.history
     st = ProblemStructure(N, M, H, L, own_sensor_only=True, shared_plans=True, neighbours=1)
@@ -301,10 +299,4 @@ def test_the_neighbours_scorer_splits_off_the_comm_cost_exactly(three_uav):
     p = problem.pack_params(inputs, relays)
     want = np.asarray(problem.cost_terms(x, p)[1]).ravel()
     assert np.array_equal(problem.comm_costs(x, p), want) and want.min() > 0
-    scorer = SequenceScorer(problem, inputs, 0, view.step, x)
-    assert scorer.split
-    batch = [tuple(int(rng.integers(len(o))) for o in scorer.options) for _ in range(12)]
-    got = scorer.evaluate(batch)
-    costs = [true_cost(problem, x, inputs, 0, scorer.sequence(b))[0] for b in batch]
-    assert len({round(c, 6) for c in costs}) > 6  # the sequences cost differently
-    np.testing.assert_allclose(got, costs, rtol=1e-12, atol=1e-9)
+    assert_scorer_is_true_cost(problem, inputs, view.step, x, rng)

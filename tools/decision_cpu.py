@@ -47,8 +47,7 @@ def main(argv=None) -> int:
     from nbo_casadi.policies import make_planner
 
     extra = {"planner.coordination": args.coordination} if args.coordination != "joint" else {}
-    if args.formulation != "auto":
-        extra["solver.formulation"] = args.formulation
+    extra["solver.formulation"] = args.formulation
     m = args.n if args.targets is None else args.targets
     sc = bench.generated(args.n, m, steps=args.steps, **extra)
     if args.scorer:

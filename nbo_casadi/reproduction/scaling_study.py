@@ -29,9 +29,10 @@ from .paper import CENTRAL, ERR, FIXED, GREEDY, nbo
 from .stats import CellRecords, mean, ok, ratio, tradeoff_point
 
 SCALING_SIZES = (2, 4, 8, 16, 32, 64)
-JOINT_MAX = 16  # joint runs up to this team size (16 x 16: 0.5 s a decision, docs/performance.md)
-# fixed and centralized, the references with the joint kinematics, up to this one (fixed at 8
-# decides in twice joint's time; centralized books every sensor, a lifted NLP past 8 x 8)
+JOINT_MAX = 16  # joint runs up to this team size (docs/performance.md, "Joint plans of 16 UAVs")
+# fixed and centralized, the references with the joint kinematics, up to this one (fixed
+# solves the joint NLP for every agent at its fixed comm; centralized books every sensor, a
+# lifted NLP past 8 x 8)
 REFERENCE_MAX = 8
 SCALING_BETA = 1.0
 SCALING_MODES = (
